@@ -1,0 +1,441 @@
+"""Case files: TOML -> frozen, validated dataclasses (no numerics here).
+
+A case is one TOML file with one table per concern (DESIGN.md §6).  Every key is declared
+once below, as a dataclass field whose metadata carries its unit, its meaning and the case
+kinds that use it; the loader, the ``--set`` overrides, the error messages and the generated
+case-file reference all read that one declaration.
+
+Errors are :class:`CaseError`, a one-line message that names the offending key and value.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_args, get_origin
+
+__all__ = ["Case", "CaseError", "load_case", "parse_case", "apply_overrides", "case_to_toml"]
+
+KINDS = ("chute", "layer")
+BED_LAWS = ("no-slip", "free-slip", "coulomb")
+COULOMB_MODELS = ("stick", "paper")
+PROFILES = ("exponential", "uniform")
+
+
+class CaseError(ValueError):
+    """A case file or override that cannot be used; the message is one line naming the key."""
+
+
+_REQUIRED = object()
+
+
+def key(default=_REQUIRED, *, unit="", doc="", kinds=KINDS, choices=None, check=None):
+    """Declare a case key: default (or required), unit, meaning, kinds and validation.
+
+    ``check`` is ``(predicate, text)``: the value is accepted when ``predicate(value)`` holds,
+    otherwise the error says the key ``must be <text>``.
+    """
+    meta = dict(unit=unit, doc=doc, kinds=tuple(kinds), choices=choices, check=check,
+                required=default is _REQUIRED)
+    if default is _REQUIRED:
+        return field(metadata=meta)
+    if isinstance(default, list):
+        return field(default_factory=lambda d=tuple(default): list(d), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _positive(v):
+    return v > 0
+
+
+def _nonneg(v):
+    return v >= 0
+
+
+POS = (_positive, "> 0")
+NONNEG = (_nonneg, ">= 0")
+
+
+@dataclass(frozen=True)
+class CaseSection:
+    """What the case is."""
+    name: str = key(doc="short name of the case, used in output file headers")
+    kind: str = key(doc="'chute': the paper's silo-fed chute with a free surface; "
+                        "'layer': x-periodic layer of fixed depth with a flat traction-free top",
+                    choices=KINDS)
+    description: str = key("", doc="free text")
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Slope-aligned geometry: x down-slope, z normal to the bed."""
+    length: float = key(unit="m", doc="chute length L (layer: period in x)", check=POS)
+    height: float = key(unit="m", doc="chute: height of the computational domain; "
+                                      "layer: depth of the layer", check=POS)
+    inclination_deg: float = key(unit="deg", doc="inclination zeta of the bed",
+                                 check=(lambda v: abs(v) < 90, "in (-90, 90)"))
+    gravity: float = key(9.81, unit="m/s^2", doc="gravitational acceleration g", check=POS)
+
+
+@dataclass(frozen=True)
+class Material:
+    """Regularised Bingham material, eq. (4): nu_eff = nu + tau0/|D| (1 - exp(-m |D|))."""
+    viscosity: float = key(unit="m^2/s", doc="kinematic viscosity nu", check=POS)
+    yield_stress: float = key(unit="m^2/s^2", doc="yield stress divided by density, tau0/rho",
+                              check=NONNEG)
+    regularisation: float = key(unit="s", doc="regularisation exponent m of eq. (4)", check=POS)
+    density: float = key(1500.0, unit="kg/m^3", doc="bulk density rho, for dimensional output "
+                                                    "and the pressure scale P = rho g H", check=POS)
+
+
+@dataclass(frozen=True)
+class Basal:
+    """Bed law at z = 0."""
+    law: str = key(doc="bed law", choices=BED_LAWS)
+    friction_angle_deg: float = key(None, unit="deg", doc="bed friction angle delta "
+                                    "(required for law = 'coulomb')",
+                                    check=(lambda v: 0 <= v < 90, "in [0, 90)"))
+    coulomb_model: str = key("stick", doc="'paper': c_F = sign(u_b) tan(delta), zero where "
+                             "u_b = 0 (eq. 12), N may be tensile; 'stick': a true stick state "
+                             "(u_b = 0 while |T| <= tan(delta) N+) and no friction under tension "
+                             "(N+ = max(N, 0)), solved by an active set in each step",
+                             choices=COULOMB_MODELS)
+    active_set_iterations: int = key(20, doc="largest number of active-set sweeps per step "
+                                     "(coulomb_model = 'stick')", check=POS)
+
+
+@dataclass(frozen=True)
+class Inflow:
+    """Silo inflow at x = 0, 0 <= z <= height (chute only)."""
+    height: float = key(unit="m", doc="inlet (gate opening) height h_in", kinds=("chute",),
+                        check=POS)
+    mean_velocity: float = key(unit="m/s", doc="mean inflow velocity", kinds=("chute",),
+                               check=POS)
+    profile: str = key("exponential", doc="'exponential': u_in = kappa (alpha - exp(beta z)), "
+                       "kappa from the mean; 'uniform': u_in = mean_velocity",
+                       kinds=("chute",), choices=PROFILES)
+    alpha: float = key(1000.0, doc="alpha of the exponential profile (dimensionless)",
+                       kinds=("chute",), check=POS)
+    beta: float = key(45.9, unit="1/m", doc="beta of the exponential profile",
+                      kinds=("chute",), check=POS)
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state of a layer (layer only)."""
+    velocity: float = key(unit="m/s", doc="uniform initial down-slope velocity",
+                          kinds=("layer",))
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """Structured quad mesh of [0, length] x [0, height]."""
+    nx: int = key(doc="cells along x", check=POS)
+    nz: int = key(doc="cells along z", check=POS)
+    markers_per_cell: int = key(3, doc="k: markers are seeded k x k per cell (chute)",
+                                kinds=("chute",), check=POS)
+
+
+@dataclass(frozen=True)
+class Time:
+    """Time stepping."""
+    end: float = key(unit="s", doc="end time", check=POS)
+    cfl: float = key(0.5, doc="Courant number of the marker motion, dt <= cfl min(dx, dz)/max|u|",
+                     check=(lambda v: 0 < v <= 1, "in (0, 1]"))
+    dt_max: float = key(1e-3, unit="s", doc="largest time step", check=POS)
+    dt_min: float = key(1e-7, unit="s", doc="a step below this stops the run as failed",
+                        check=POS)
+    picard_iterations: int = key(1, doc="Picard sweeps per step for nu_eff and convection "
+                                 "(1: fully lagged, semi-implicit)", check=POS)
+    picard_tolerance: float = key(1e-6, doc="relative change of u that ends the Picard sweeps",
+                                  check=POS)
+
+
+@dataclass(frozen=True)
+class Output:
+    """What is written and when."""
+    every: float = key(unit="s", doc="output interval", check=POS)
+    stations: list = key([], unit="m", doc="x positions of the through-depth profiles "
+                         "(stations.csv); default: x = L/4, L/2, 3L/4")
+    fields: bool = key(True, doc="write fields.xdmf/.h5")
+    points_per_depth: int = key(21, doc="points through the depth at each station", check=POS)
+
+
+@dataclass(frozen=True)
+class Discretisation:
+    """Spatial discretisation and linear solver."""
+    scheme: str = key("taylor-hood-q2q1", doc="element pair (see `femchute schemes`)")
+    solver: str = key("auto", doc="sparse direct solver: 'auto' (pypardiso if installed, "
+                      "else scipy's SuperLU), 'superlu', 'pardiso'",
+                      choices=("auto", "superlu", "pardiso"))
+
+
+SECTIONS: dict[str, type] = {
+    "case": CaseSection, "geometry": Geometry, "material": Material, "basal": Basal,
+    "inflow": Inflow, "initial": Initial, "mesh": Mesh, "time": Time, "output": Output,
+    "discretisation": Discretisation,
+}
+#: sections each kind must have; the others it may not have
+_KIND_SECTIONS = {"chute": {"inflow"}, "layer": {"initial"}}
+_OPTIONAL_SECTIONS = {"discretisation"}
+
+
+@dataclass(frozen=True)
+class Case:
+    """A resolved, validated case."""
+    case: CaseSection
+    geometry: Geometry
+    material: Material
+    basal: Basal
+    mesh: Mesh
+    time: Time
+    output: Output
+    inflow: Inflow | None = None
+    initial: Initial | None = None
+    discretisation: Discretisation = field(default_factory=Discretisation)
+    source: str = ""
+
+    @property
+    def kind(self) -> str:
+        return self.case.kind
+
+    @property
+    def stations(self) -> list[float]:
+        """Station x positions (m); the default is L/4, L/2, 3L/4."""
+        if self.output.stations:
+            return [float(s) for s in self.output.stations]
+        L = self.geometry.length
+        return [0.25 * L, 0.5 * L, 0.75 * L]
+
+    def to_dict(self) -> dict:
+        """Plain nested dict of all keys (defaults included), for writing case.toml."""
+        out = {}
+        for name in SECTIONS:
+            sec = getattr(self, name)
+            if sec is None:
+                continue
+            out[name] = {f.name: getattr(sec, f.name) for f in dataclasses.fields(sec)
+                         if getattr(sec, f.name) is not None}
+        return out
+
+    def replace(self, **overrides: Any) -> "Case":
+        """A new case with ``section.key`` overrides (validated), e.g. ``{"mesh.nx": 40}``."""
+        return apply_overrides(self, [f"{k}={_toml_value(v)}" for k, v in overrides.items()])
+
+
+# --------------------------------------------------------------------------------------------
+def _type_name(tp) -> str:
+    return {float: "a number", int: "an integer", str: "a string", bool: "true or false",
+            list: "a list"}.get(tp, str(tp))
+
+
+def _field_type(f) -> type:
+    tp = f.type
+    if isinstance(tp, str):
+        tp = {"float": float, "int": int, "str": str, "bool": bool, "list": list}[tp]
+    if get_origin(tp) is not None:
+        tp = get_args(tp)[0]
+    return tp
+
+
+def _coerce(section: str, f, value):
+    """Check the TOML type of one value and convert ints to floats where floats are meant."""
+    tp = _field_type(f)
+    where = f"{section}.{f.name}"
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise CaseError(f"{where} = {value!r}: must be {_type_name(tp)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise CaseError(f"{where} = {value!r}: must be a finite number")
+    elif tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise CaseError(f"{where} = {value!r}: must be {_type_name(tp)}")
+    elif tp is bool:
+        if not isinstance(value, bool):
+            raise CaseError(f"{where} = {value!r}: must be {_type_name(tp)}")
+    elif tp is str:
+        if not isinstance(value, str):
+            raise CaseError(f"{where} = {value!r}: must be {_type_name(tp)}")
+    elif tp is list:
+        if not isinstance(value, list):
+            raise CaseError(f"{where} = {value!r}: must be {_type_name(tp)}")
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise CaseError(f"{where} = {value!r}: must be a list of numbers")
+        value = [float(v) for v in value]
+    meta = f.metadata
+    if meta["choices"] is not None and value not in meta["choices"]:
+        raise CaseError(f"{where} = {value!r}: must be one of "
+                        + ", ".join(repr(c) for c in meta["choices"]))
+    if meta["check"] is not None and value is not None:
+        pred, text = meta["check"]
+        if not pred(value):
+            raise CaseError(f"{where} = {value!r}: must be {text}")
+    return value
+
+
+def _suggest(word: str, candidates) -> str:
+    close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.5)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _build_section(name: str, cls: type, table: Any):
+    if not isinstance(table, dict):
+        raise CaseError(f"[{name}] must be a table, got {table!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for k in table:
+        if k not in fields:
+            raise CaseError(f"unknown key {name}.{k}{_suggest(k, fields)}; valid keys: "
+                            + ", ".join(fields))
+    kwargs = {}
+    for fname, f in fields.items():
+        if fname in table:
+            kwargs[fname] = _coerce(name, f, table[fname])
+        elif f.metadata["required"]:
+            raise CaseError(f"missing required key {name}.{fname}")
+    return cls(**kwargs)
+
+
+def parse_case(data: dict, source: str = "") -> Case:
+    """Validate a nested dict (as read from TOML) into a :class:`Case`."""
+    if not isinstance(data, dict):
+        raise CaseError("a case must be a table of tables")
+    for sec in data:
+        if sec not in SECTIONS:
+            raise CaseError(f"unknown section [{sec}]{_suggest(sec, SECTIONS)}; valid sections: "
+                            + ", ".join(SECTIONS))
+    if "case" not in data:
+        raise CaseError("missing required section [case]")
+    head = _build_section("case", CaseSection, data["case"])
+    kind = head.kind
+    needed = {"geometry", "material", "basal", "mesh", "time", "output"} | _KIND_SECTIONS[kind]
+    for sec in sorted(needed):
+        if sec not in data:
+            raise CaseError(f"missing required section [{sec}] (kind = '{kind}')")
+    for other_kind, secs in _KIND_SECTIONS.items():
+        if other_kind != kind:
+            for sec in secs:
+                if sec in data:
+                    raise CaseError(f"section [{sec}] is for kind = '{other_kind}', "
+                                    f"not kind = '{kind}'")
+    built = {"case": head}
+    for sec, cls in SECTIONS.items():
+        if sec != "case" and sec in data:
+            built[sec] = _build_section(sec, cls, data[sec])
+    case = Case(source=source, **built)
+    _check_consistency(case)
+    return case
+
+
+def _check_consistency(case: Case) -> None:
+    """Checks that involve more than one key."""
+    g, b = case.geometry, case.basal
+    if b.law == "coulomb" and b.friction_angle_deg is None:
+        raise CaseError("missing required key basal.friction_angle_deg (basal.law = 'coulomb')")
+    for s in case.output.stations:
+        if not 0.0 <= s <= g.length:
+            raise CaseError(f"output.stations contains {s!r}: must lie in "
+                            f"[0, geometry.length = {g.length}]")
+    if case.kind == "chute":
+        inf = case.inflow
+        if inf.height > g.height:
+            raise CaseError(f"inflow.height = {inf.height!r}: must be <= geometry.height = "
+                            f"{g.height}")
+        if inf.profile == "exponential" and math.exp(inf.beta * inf.height) >= inf.alpha:
+            raise CaseError(f"inflow.alpha = {inf.alpha!r}: must exceed exp(beta height) = "
+                            f"{math.exp(inf.beta * inf.height):.6g} so that u_in >= 0")
+    if case.time.dt_min >= case.time.dt_max:
+        raise CaseError(f"time.dt_min = {case.time.dt_min!r}: must be < time.dt_max = "
+                        f"{case.time.dt_max!r}")
+
+
+def load_case(path: str | Path, overrides: list[str] | None = None) -> Case:
+    """Read a case file, apply ``section.key=value`` overrides, validate."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise CaseError(f"cannot read case file {path}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"{path}: malformed TOML: {exc}") from None
+    _apply_to_dict(data, overrides or [])
+    return parse_case(data, source=str(path))
+
+
+def _parse_value(text: str):
+    """An override value: a TOML value if it parses as one, else a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else
+                                                  ("inf" if v > 0 else "-inf"))
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return str(v)
+
+
+def _apply_to_dict(data: dict, overrides: list[str]) -> None:
+    for item in overrides:
+        if "=" not in item:
+            raise CaseError(f"override {item!r}: must be section.key=value")
+        lhs, rhs = item.split("=", 1)
+        lhs = lhs.strip()
+        if lhs.count(".") != 1 or not all(lhs.split(".")):
+            raise CaseError(f"override {item!r}: must be section.key=value")
+        sec, k = lhs.split(".")
+        if sec not in SECTIONS:
+            raise CaseError(f"override {item!r}: unknown section [{sec}]"
+                            f"{_suggest(sec, SECTIONS)}")
+        table = data.setdefault(sec, {})
+        if not isinstance(table, dict):
+            raise CaseError(f"[{sec}] must be a table")
+        table[k] = _parse_value(rhs.strip())
+
+
+def apply_overrides(case: Case, overrides: list[str]) -> Case:
+    """Apply ``section.key=value`` strings to a case, with the same validation as the loader."""
+    data = case.to_dict()
+    _apply_to_dict(data, overrides)
+    return parse_case(data, source=case.source)
+
+
+def case_to_toml(case: Case) -> str:
+    """The resolved case (defaults and overrides included) as TOML text."""
+    lines = [f"# resolved case{' from ' + case.source if case.source else ''}"]
+    for sec, table in case.to_dict().items():
+        lines.append(f"\n[{sec}]")
+        for k, v in table.items():
+            lines.append(f"{k} = {_toml_value(v)}")
+    return "\n".join(lines) + "\n"
+
+
+def reference_rows():
+    """(section, key, type, unit, default, kinds, choices, doc) for every key: the docs' table."""
+    rows = []
+    for sec, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            if m["required"]:
+                default = "required"
+            elif f.default_factory is not dataclasses.MISSING:
+                default = repr(f.default_factory())
+            else:
+                default = repr(f.default)
+            rows.append((sec, f.name, _type_name(_field_type(f)), m["unit"], default,
+                         ", ".join(m["kinds"]), m["choices"], m["doc"]))
+    return rows
