@@ -1,0 +1,82 @@
+"""Command line: ``femchute run CASE.toml [--set section.key=value ...] [--out DIR]``.
+
+Exit codes: 0 finished; 1 the run failed (blow-up, failed solve; outputs so far are kept and
+summary.json says "failed"); 2 bad input (case file, override, output directory);
+130 interrupted (Ctrl-C; outputs so far are kept, summary.json says "interrupted").
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .cases import CaseError, load_case
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="femchute", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a case")
+    run.add_argument("case", help="case file (TOML)")
+    run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                     help="override a case key (repeatable)")
+    run.add_argument("--out", help="output directory (default runs/<case name>)")
+    run.add_argument("--force", action="store_true",
+                     help="overwrite a directory that holds a finished run")
+    run.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    chk = sub.add_parser("check", help="validate a case file and print the resolved case")
+    chk.add_argument("case")
+    chk.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    sub.add_parser("schemes", help="list the registered discretisations and time steppers")
+    return ap
+
+
+def _error(msg: str, code: int) -> int:
+    print(f"femchute: error: {msg}", file=sys.stderr)
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.command == "schemes":
+        from .discretisation import schemes
+        from .stepper import steppers
+        print("discretisation.scheme:")
+        for name, cls in schemes().items():
+            print(f"  {name:24s} {(cls.__doc__ or '').strip().splitlines()[0]}")
+        print("time.scheme:")
+        for name, cls in steppers().items():
+            print(f"  {name:24s} {(cls.__doc__ or '').strip().splitlines()[0]}")
+        return 0
+    try:
+        case = load_case(args.case, args.set)
+    except CaseError as exc:
+        return _error(str(exc), 2)
+    if args.command == "check":
+        from .cases import case_to_toml
+        sys.stdout.write(case_to_toml(case))
+        return 0
+    from .io import RunDirectoryError
+    from .simulation import SimulationError, run_case
+    out = Path(args.out) if args.out else Path("runs") / case.case.name
+    try:
+        summary = run_case(case, out, quiet=args.quiet, force=args.force)
+    except RunDirectoryError as exc:
+        return _error(str(exc), 2)
+    except CaseError as exc:
+        return _error(str(exc), 2)
+    except SimulationError as exc:
+        return _error(f"run failed: {exc}; outputs so far are in {out}", 1)
+    except KeyboardInterrupt:
+        print(f"\nfemchute: interrupted; outputs so far are in {out}", file=sys.stderr)
+        return 130
+    mb = summary["mass_balance"]
+    print(f"{case.case.name}: finished t = {summary['t_end']:.4g} s "
+          f"(t/T = {summary['t_end_hat']:.3f}) in {summary['steps']} steps, "
+          f"{summary['wall_time_s']:.1f} s wall; mass balance relative error "
+          f"{mb['relative_error']:.2e}; outputs in {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,390 @@
+"""Element pairs behind one small protocol, and the registry that maps a name to a class.
+
+The stepper, the free surface and the diagnostics use only this protocol:
+
+* ``n_velocity``, ``n_pressure``, ``n_dofs``: sizes of the global unknown vector
+  ``x = [velocity dofs | pressure dofs]``;
+* ``assemble(active_cells, x_adv, x_old, dt, gravity, viscosity_of, friction_of)`` -> a
+  :class:`StepSystem` (full-size matrices; rows/columns of inactive dofs are empty);
+* ``bed_dofs()``, ``dofs_on(predicate)``: dof sets for boundary conditions;
+* ``velocity_at(x, points)``, ``gradient_at(x, points)``, ``pressure_at(x, points)``;
+* ``extend_velocity(x, known)``: values for dofs that had none (new fluid cells);
+* ``vertex_fields(x)`` and ``vertices``/``quads``: fields on the output grid.
+
+A new pair is one new class with these members, registered with :func:`register`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+from skfem import (Basis, ElementQuad1, ElementQuad2, ElementVector, FacetBasis, MeshQuad,
+                   asm)
+
+from . import forms
+from .rheology import strain_rate_norm
+
+_REGISTRY: dict[str, type] = {}
+
+
+def register(cls):
+    """Class decorator: make a discretisation available under ``cls.name``."""
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def get_scheme(name: str):
+    """The discretisation class registered as ``name`` (error lists the known ones)."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"discretisation.scheme = {name!r}: unknown; registered: "
+                       + ", ".join(sorted(_REGISTRY))) from None
+
+
+def schemes() -> dict[str, type]:
+    return dict(_REGISTRY)
+
+
+@dataclass
+class StepSystem:
+    """One step's linear system on the full dof vector.
+
+    ``matrix = base + friction``; ``base`` holds everything but the bed friction term,
+    ``friction`` the Coulomb term ∫_bed c_F N v_x ds, ``normal_force`` the operator
+    x ↦ (∫_bed N φ_i ds)_i (the bed term with c_F = 1), for the stick/slip checks.
+    ``active`` lists the dofs that touch a fluid cell.
+    """
+    base: sp.csr_matrix
+    friction: sp.csr_matrix
+    normal_force: sp.csr_matrix
+    rhs: np.ndarray
+    active: np.ndarray
+
+    @property
+    def matrix(self):
+        return self.base + self.friction
+
+
+# 1-D quadratic Lagrange basis on [0, 1] with nodes 0, 1/2, 1, and its derivative
+def _lagrange2(s):
+    return np.stack([2.0 * (s - 0.5) * (s - 1.0), -4.0 * s * (s - 1.0), 2.0 * s * (s - 0.5)])
+
+
+def _lagrange2_d(s):
+    return np.stack([4.0 * s - 3.0, -8.0 * s + 4.0, 4.0 * s - 1.0])
+
+
+@register
+class TaylorHoodQ2Q1:
+    """Taylor–Hood Q2–Q1 on a structured MeshQuad of [0, length] × [0, height].
+
+    Velocity: ElementVector(ElementQuad2()) (biquadratic, 9 nodes), pressure ElementQuad1.
+    Quadrature: intorder = 4 (3×3 Gauss), exact for mass and stiffness on rectangles.
+    Points are located by arithmetic on the structured grid, and the Q2/Q1 fields are
+    evaluated there as tensor products of 1-D Lagrange polynomials on the node lattice
+    ((2 nx + 1) × (2 nz + 1) velocity nodes, (nx + 1) × (nz + 1) pressure nodes).
+    """
+
+    name = "taylor-hood-q2q1"
+    expected_rates = {"velocity_L2": 3.0, "velocity_H1": 2.0, "pressure_L2": 2.0}
+    intorder = 4
+
+    def __init__(self, length: float, height: float, nx: int, nz: int,
+                 periodic_x: bool = False):
+        self.length, self.height, self.nx, self.nz = float(length), float(height), nx, nz
+        self.dx, self.dz = self.length / nx, self.height / nz
+        self.mesh = MeshQuad.init_tensor(np.linspace(0.0, length, nx + 1),
+                                         np.linspace(0.0, height, nz + 1))
+        self.velocity_element = ElementVector(ElementQuad2())
+        self.pressure_element = ElementQuad1()
+        self._full_u = Basis(self.mesh, self.velocity_element, intorder=self.intorder)
+        self._full_p = self._full_u.with_element(self.pressure_element)
+        self.n_velocity = self._full_u.N
+        self.n_pressure = self._full_p.N
+        self.n_dofs = self.n_velocity + self.n_pressure
+        self.ncells = self.mesh.t.shape[1]
+
+        # node lattices: scalar Q2 node k sits at lattice (I, J) = (2x/dx, 2z/dz)
+        loc = self._full_u.doflocs[:, ::2]
+        I = np.rint(loc[0] / (0.5 * self.dx)).astype(int)
+        J = np.rint(loc[1] / (0.5 * self.dz)).astype(int)
+        self._q2 = np.full((2 * nx + 1, 2 * nz + 1), -1, dtype=np.int64)
+        self._q2[I, J] = np.arange(loc.shape[1])
+        assert (self._q2 >= 0).all()
+        ploc = self._full_p.doflocs
+        Ip = np.rint(ploc[0] / self.dx).astype(int)
+        Jp = np.rint(ploc[1] / self.dz).astype(int)
+        self._q1 = np.full((nx + 1, nz + 1), -1, dtype=np.int64)
+        self._q1[Ip, Jp] = np.arange(ploc.shape[1])
+        assert (self._q1 >= 0).all()
+        self._velocity_locs = self._full_u.doflocs
+        self._pressure_locs = ploc
+
+        self.bed_facets = self.mesh.facets_satisfying(lambda x: np.isclose(x[1], 0.0))
+        self.periodic = periodic_x
+        self._rep = self._periodic_map() if periodic_x else None
+        self._cache: dict = {}
+
+    # ---------------------------------------------------------------- dof sets and maps
+    @property
+    def representative(self) -> np.ndarray | None:
+        """For x-periodic grids: dof -> the dof it is identified with (x = L -> x = 0)."""
+        return self._rep
+
+    def _periodic_map(self):
+        rep = np.arange(self.n_dofs)
+        q2, q1 = self._q2, self._q1
+        for comp in (0, 1):
+            rep[2 * q2[-1, :] + comp] = 2 * q2[0, :] + comp
+        rep[self.n_velocity + q1[-1, :]] = self.n_velocity + q1[0, :]
+        return rep
+
+    def velocity_dofs_where(self, predicate: Callable, component: int | None = None):
+        """Global velocity dofs whose node satisfies ``predicate(x, z)``; component 0 (u),
+        1 (w) or both (None)."""
+        loc = self._velocity_locs
+        idx = np.nonzero(predicate(loc[0], loc[1]))[0]
+        if component is not None:
+            idx = idx[idx % 2 == component]
+        return idx
+
+    def velocity_dof_locations(self) -> np.ndarray:
+        """(2, n_velocity) node coordinates of the velocity dofs (components interleaved)."""
+        return self._velocity_locs
+
+    def bed_dofs(self, component: int | None = None):
+        """Velocity dofs on the bed z = 0."""
+        return self.velocity_dofs_where(lambda x, z: np.isclose(z, 0.0), component)
+
+    def cells_containing(self, points: np.ndarray) -> np.ndarray:
+        """Cell index e = i nz + j of each point (MeshQuad.init_tensor ordering)."""
+        i, j, _, _ = self._locate(points)
+        return i * self.nz + j
+
+    # --------------------------------------------------------------------- assembly
+    def _bases(self, active_cells: np.ndarray):
+        keyb = active_cells.tobytes()
+        hit = self._cache.get(keyb)
+        if hit is not None:
+            return hit
+        if len(self._cache) > 8:
+            self._cache.clear()
+        ub = Basis(self.mesh, self.velocity_element, intorder=self.intorder,
+                   elements=active_cells)
+        pb = ub.with_element(self.pressure_element)
+        bed = self.bed_facets[np.isin(self.mesh.f2t[0, self.bed_facets], active_cells)]
+        if len(bed):
+            fbu = FacetBasis(self.mesh, self.velocity_element, facets=bed,
+                             intorder=self.intorder)
+            fbp = fbu.with_element(self.pressure_element)
+        else:
+            fbu = fbp = None
+        M = asm(forms.mass, ub)
+        G = asm(forms.divergence, ub, pb)
+        active = np.union1d(np.unique(ub.element_dofs),
+                            self.n_velocity + np.unique(pb.element_dofs))
+        entry = dict(ub=ub, pb=pb, fbu=fbu, fbp=fbp, M=M.tocsr(), G=G.tocsr(), active=active,
+                     loads={})
+        self._cache[keyb] = entry
+        return entry
+
+    def assemble(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
+                 friction_of=None) -> StepSystem:
+        """Assemble one backward-Euler/Oseen step on the cells ``active_cells``.
+
+        x_adv: full vector supplying the advecting velocity and ν_eff (lagged);
+        x_old: full vector with uⁿ (for the mass term); gravity: (g_x, g_z) (m/s²);
+        viscosity_of(|D|) -> ν_eff (m²/s); friction_of(x_q, u_b) -> c_F at the bed
+        quadrature points (x_q, u_b arrays of shape (nfacets, nqp)), or None.
+        """
+        active_cells = np.asarray(active_cells, dtype=np.int64)
+        e = self._bases(active_cells)
+        ub, fbu, fbp = e["ub"], e["fbu"], e["fbp"]
+        nu, npr = self.n_velocity, self.n_pressure
+        ua = ub.interpolate(x_adv[:nu])
+        g = ua.grad
+        nu_q = viscosity_of(strain_rate_norm(g[0][0], g[0][1], g[1][0], g[1][1]))
+        A = asm(forms.viscous, ub, nu=nu_q) + asm(forms.convection, ub, a=ua.value)
+        A = A + e["M"] / dt
+        base = sp.bmat([[A, -e["G"].T], [-e["G"], None]], format="csr")
+        gkey = (float(gravity[0]), float(gravity[1]))
+        if gkey not in e["loads"]:
+            e["loads"][gkey] = asm(forms.body_force, ub, gx=gkey[0], gz=gkey[1])
+        rhs = np.zeros(nu + npr)
+        rhs[:nu] = e["loads"][gkey] + e["M"] @ x_old[:nu] / dt
+        zero = sp.csr_matrix((nu + npr, nu + npr))
+        if fbu is None:
+            return StepSystem(base, zero, zero, rhs, e["active"])
+        uf = fbu.interpolate(x_adv[:nu])
+        gf = uf.grad
+        nu_f = viscosity_of(strain_rate_norm(gf[0][0], gf[0][1], gf[1][0], gf[1][1]))
+        ones = np.ones_like(nu_f)
+
+        def bed_operator(c):
+            Bp = asm(forms.bed_pressure, fbp, fbu, c=c)
+            Bv = asm(forms.bed_normal_viscous, fbu, c=c, nu=nu_f)
+            return sp.bmat([[Bv, Bp], [sp.csr_matrix((npr, nu)), None]], format="csr")
+
+        normal = bed_operator(ones)
+        if friction_of is None:
+            return StepSystem(base, zero, normal, rhs, e["active"])
+        xq = fbu.global_coordinates().value[0]
+        ubed = fbu.interpolate(x_old[:nu]).value[0]
+        c = np.asarray(friction_of(xq, ubed), dtype=float)
+        friction = bed_operator(c) if np.any(c != 0.0) else zero
+        return StepSystem(base, friction, normal, rhs, e["active"])
+
+    # ------------------------------------------------------------ evaluation at points
+    def _locate(self, points):
+        pts = np.asarray(points, dtype=float)
+        sx, sz = pts[:, 0] / self.dx, pts[:, 1] / self.dz
+        i = np.clip(np.floor(sx).astype(np.int64), 0, self.nx - 1)
+        j = np.clip(np.floor(sz).astype(np.int64), 0, self.nz - 1)
+        return i, j, sx - i, sz - j
+
+    def _q2_values(self, x, comp, i, j):
+        """(3, 3, n) nodal values of velocity component ``comp`` in cells (i, j)."""
+        Ia = 2 * i[None, None, :] + np.arange(3)[:, None, None]
+        Jb = 2 * j[None, None, :] + np.arange(3)[None, :, None]
+        return x[2 * self._q2[Ia, Jb] + comp]
+
+    def velocity_at(self, x, points) -> np.ndarray:
+        """(n, 2) velocity (u, w) (m/s) at points (n, 2); points outside are clamped to the
+        nearest cell (the polynomial of that cell is evaluated)."""
+        i, j, s, t = self._locate(points)
+        ls, lt = _lagrange2(s), _lagrange2(t)
+        out = np.empty((len(i), 2))
+        for comp in (0, 1):
+            vals = self._q2_values(x, comp, i, j)
+            out[:, comp] = np.einsum("abn,an,bn->n", vals, ls, lt)
+        return out
+
+    def gradient_at(self, x, points) -> np.ndarray:
+        """(n, 2, 2) velocity gradient, [:, a, b] = ∂u_a/∂x_b (1/s), x_b in (x, z)."""
+        i, j, s, t = self._locate(points)
+        ls, lt = _lagrange2(s), _lagrange2(t)
+        ds, dt_ = _lagrange2_d(s) / self.dx, _lagrange2_d(t) / self.dz
+        out = np.empty((len(i), 2, 2))
+        for comp in (0, 1):
+            vals = self._q2_values(x, comp, i, j)
+            out[:, comp, 0] = np.einsum("abn,an,bn->n", vals, ds, lt)
+            out[:, comp, 1] = np.einsum("abn,an,bn->n", vals, ls, dt_)
+        return out
+
+    def pressure_at(self, x, points) -> np.ndarray:
+        """(n,) kinematic pressure (m²/s²) at points, bilinear in each cell."""
+        i, j, s, t = self._locate(points)
+        p = x[self.n_velocity:]
+        q1 = self._q1
+        return ((1 - s) * (1 - t) * p[q1[i, j]] + s * (1 - t) * p[q1[i + 1, j]]
+                + (1 - s) * t * p[q1[i, j + 1]] + s * t * p[q1[i + 1, j + 1]])
+
+    # ------------------------------------------------------------- velocity extension
+    def extend_velocity(self, x, known_velocity_dofs: np.ndarray, sweeps: int = 6):
+        """Give velocity dofs without a value the mean of their valued lattice neighbours.
+
+        The rule: on the Q2 node lattice, a node without a value takes the mean of the values
+        at its valued 4-neighbours (left, right, below, above); this is repeated sweep by
+        sweep outward (``sweeps`` node layers = sweeps/2 cells), so values are extended
+        constantly from the nearest valued nodes.  Nodes valued on entry never change; a
+        constant field is extended exactly and extended values lie within the range of the
+        values they come from.  Returns the new vector and the mask of valued dofs.
+        """
+        x = x.copy()
+        kv = np.zeros(self.n_velocity // 2, dtype=bool)
+        kv[known_velocity_dofs[known_velocity_dofs % 2 == 0] // 2] = True
+        K = kv[self._q2]
+        U = [x[2 * self._q2 + c] for c in (0, 1)]
+        for _ in range(sweeps):
+            if K.all():
+                break
+            cnt = np.zeros(K.shape)
+            sums = [np.zeros(K.shape), np.zeros(K.shape)]
+            Kf = K.astype(float)
+            for sl_dst, sl_src in (((slice(1, None), slice(None)), (slice(None, -1), slice(None))),
+                                   ((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
+                                   ((slice(None), slice(1, None)), (slice(None), slice(None, -1))),
+                                   ((slice(None), slice(None, -1)), (slice(None), slice(1, None)))):
+                cnt[sl_dst] += Kf[sl_src]
+                for c in (0, 1):
+                    sums[c][sl_dst] += (U[c] * Kf)[sl_src]
+            new = (~K) & (cnt > 0)
+            if not new.any():
+                break
+            for c in (0, 1):
+                U[c][new] = sums[c][new] / cnt[new]
+            K = K | new
+        for c in (0, 1):
+            x[2 * self._q2 + c] = U[c]
+        known = np.zeros(self.n_velocity, dtype=bool)
+        known[2 * self._q2[K]] = True
+        known[2 * self._q2[K] + 1] = True
+        return x, known
+
+    # ------------------------------------------------------------------ output grid
+    @property
+    def vertices(self) -> np.ndarray:
+        """(n_vertices, 2) vertex coordinates of the output grid (the mesh vertices)."""
+        return self.mesh.p.T
+
+    @property
+    def quads(self) -> np.ndarray:
+        """(ncells, 4) vertex indices of each cell, counter-clockwise for ParaView."""
+        t = self.mesh.t.T
+        return t[:, ::-1] if self._clockwise(t[0]) else t
+
+    def _clockwise(self, quad) -> bool:
+        p = self.mesh.p[:, quad]
+        area = 0.5 * np.sum(p[0] * np.roll(p[1], -1) - np.roll(p[0], -1) * p[1])
+        return area < 0
+
+    def vertex_fields(self, x, viscosity_of) -> dict[str, np.ndarray]:
+        """u, w, p, nu_eff at the mesh vertices (order of ``vertices``)."""
+        pts = self.vertices
+        vel = self.velocity_at(x, pts)
+        grad = self.gradient_at(x, pts)
+        nrm = strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1], grad[:, 1, 0], grad[:, 1, 1])
+        return {"u": vel[:, 0], "w": vel[:, 1], "p": self.pressure_at(x, pts),
+                "nu_eff": viscosity_of(nrm)}
+
+    def interpolate(self, velocity: Callable | None = None, pressure: Callable | None = None):
+        """Nodal interpolant: a full vector from velocity(x, z) -> (u, w), pressure(x, z)."""
+        x = np.zeros(self.n_dofs)
+        if velocity is not None:
+            loc = self._velocity_locs[:, ::2]
+            u, w = velocity(loc[0], loc[1])
+            x[0:self.n_velocity:2] = u
+            x[1:self.n_velocity:2] = w
+        if pressure is not None:
+            x[self.n_velocity:] = pressure(self._pressure_locs[0], self._pressure_locs[1])
+        return x
+
+    # --------------------------------------------------------------------- errors
+    def errors(self, x, velocity, velocity_grad, pressure):
+        """L2 velocity, H1-seminorm velocity and L2 pressure errors against exact callables
+        velocity(x, z) -> (2, ...), velocity_grad(x, z) -> (2, 2, ...), pressure(x, z)."""
+        from skfem import Functional
+
+        @Functional
+        def eu(w):
+            ex = velocity(w.x[0], w.x[1])
+            return (w["uh"][0] - ex[0]) ** 2 + (w["uh"][1] - ex[1]) ** 2
+
+        @Functional
+        def egu(w):
+            G = velocity_grad(w.x[0], w.x[1])
+            return sum((w["uh"].grad[a][b] - G[a][b]) ** 2 for a in (0, 1) for b in (0, 1))
+
+        @Functional
+        def ep(w):
+            return (w["ph"] - pressure(w.x[0], w.x[1])) ** 2
+
+        qb = Basis(self.mesh, self.velocity_element, intorder=8)
+        uh = qb.interpolate(x[:self.n_velocity])
+        pq = qb.with_element(self.pressure_element).interpolate(x[self.n_velocity:])
+        return {"velocity_L2": np.sqrt(eu.assemble(qb, uh=uh)),
+                "velocity_H1": np.sqrt(egu.assemble(qb, uh=uh)),
+                "pressure_L2": np.sqrt(ep.assemble(qb, ph=pq))}

@@ -1,0 +1,411 @@
+"""Marker-and-cell free surface: overlay grid, marker particles, advection and inflow injection.
+
+Marker particles carry the material (DESIGN.md §4).  A cell of the overlay grid holding at least
+one marker is *fluid*; the flow solver works on fluid cells only.  This module is numpy only and
+element-agnostic: it sees the velocity only through a callable ``velocity_at(points) -> (m, 2)``.
+
+Coordinates (SI): x down-slope in [0, length], z normal to the bed in [0, height].  The overlay
+grid is the FE quad grid, ``nx x nz`` uniform cells, cell index ``e = i*nz + j`` (i column along
+x, j row along z, z fastest: scikit-fem ``MeshQuad.init_tensor`` ordering, DESIGN.md §9).
+
+Each marker stands for the same material area ``area`` (m^2 per unit width); seeded ``k x k`` per
+cell, ``area = dx dz / k^2``.  Material volume (per unit width) in the domain is ``n * area``.
+
+Typical step (DESIGN.md §4)::
+
+    markers.advect(velocity_at, dt, grid=grid)
+    out = markers.remove_outflow(grid); up = markers.remove_escaped(grid)
+    markers.add(injector.inject(dt))          # positions at the end of the step
+    fluid = markers.fluid_cells(grid)
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["OverlayGrid", "MarkerSet", "Injector", "kappa_for_mean", "inflow_profile",
+           "BED_OFFSET"]
+
+#: Distance (m) above the bed / right of the inlet plane at which markers that crossed z = 0 or
+#: x = 0 are put back.  Small against any grid spacing, large against round-off of O(1 m) values.
+BED_OFFSET = 1e-12
+
+VelocityField = Callable[[np.ndarray], np.ndarray]
+
+
+class OverlayGrid:
+    """Uniform ``nx x nz`` cell grid on [0, length] x [0, height]; ``dx = length/nx``, ``dz = height/nz``.
+
+    Cell ``(i, j)`` is ``[i dx, (i+1) dx) x [j dz, (j+1) dz)``; its index is ``e = i*nz + j``.
+    """
+
+    def __init__(self, length: float, height: float, nx: int, nz: int):
+        if not (length > 0 and height > 0):
+            raise ValueError(f"length and height must be > 0, got {length!r}, {height!r}")
+        if int(nx) != nx or int(nz) != nz or nx < 1 or nz < 1:
+            raise ValueError(f"nx and nz must be positive integers, got {nx!r}, {nz!r}")
+        self.length = float(length)
+        self.height = float(height)
+        self.nx = int(nx)
+        self.nz = int(nz)
+        self.dx = self.length / self.nx
+        self.dz = self.height / self.nz
+        self.ncells = self.nx * self.nz
+
+    def __repr__(self):
+        return (f"OverlayGrid(length={self.length!r}, height={self.height!r}, "
+                f"nx={self.nx}, nz={self.nz})")
+
+    def locate(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Column and row ``(i, j)`` of each point (m, 2): ``i = floor(x/dx)``, ``j = floor(z/dz)``.
+
+        Clipped into [0, nx-1] x [0, nz-1]: points on the far boundaries x = length, z = height
+        (and points outside the domain) belong to the nearest boundary cell.  A point on an
+        interior cell edge goes to whichever side the floating-point division puts it.  O(m).
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        i = np.floor(p[:, 0] / self.dx)
+        j = np.floor(p[:, 1] / self.dz)
+        # clip in float first so that huge or non-finite values cannot overflow the int cast
+        i = np.clip(np.nan_to_num(i, nan=0.0), 0, self.nx - 1).astype(np.intp)
+        j = np.clip(np.nan_to_num(j, nan=0.0), 0, self.nz - 1).astype(np.intp)
+        return i, j
+
+    def cell_index(self, points) -> np.ndarray:
+        """Cell index ``e = i*nz + j`` of each point (see :meth:`locate`)."""
+        i, j = self.locate(points)
+        return i * self.nz + j
+
+    def column_centres(self) -> np.ndarray:
+        """x of the column centres, ``(i + 1/2) dx`` (m), shape (nx,)."""
+        return (np.arange(self.nx) + 0.5) * self.dx
+
+    def row_centres(self) -> np.ndarray:
+        """z of the row centres, ``(j + 1/2) dz`` (m), shape (nz,)."""
+        return (np.arange(self.nz) + 0.5) * self.dz
+
+
+class MarkerSet:
+    """Marker particles: ``positions`` (n, 2) in m, each standing for ``area`` m^2 of material.
+
+    ``spacing = (sx, sz)`` is the marker lattice spacing (m) when the markers were seeded or
+    injected on a lattice (``sx sz = area``); it is used by :meth:`column_top` only.
+    """
+
+    def __init__(self, positions, area: float, spacing: tuple[float, float] | None = None):
+        p = np.array(positions, dtype=float).reshape(-1, 2)
+        if not area > 0:
+            raise ValueError(f"marker area must be > 0, got {area!r}")
+        self.positions = np.ascontiguousarray(p)
+        self.area = float(area)
+        self.spacing = None if spacing is None else (float(spacing[0]), float(spacing[1]))
+
+    # -- construction ------------------------------------------------------------------------
+    @classmethod
+    def seed(cls, grid: OverlayGrid, k: int, region: Callable | None = None) -> "MarkerSet":
+        """``k x k`` markers per cell at the sub-cell centres, kept where ``region(x, z)`` is true.
+
+        Marker (a, b) of cell (i, j) sits at ``x = (i + (a + 1/2)/k) dx``, ``z = (j + (b + 1/2)/k) dz``;
+        ``area = dx dz / k^2``.  ``region`` is vectorised: arrays x, z -> bool array (None: all).
+        """
+        k = _positive_int(k, "k")
+        xs = (np.arange(grid.nx * k) + 0.5) * (grid.dx / k)
+        zs = (np.arange(grid.nz * k) + 0.5) * (grid.dz / k)
+        X, Z = np.meshgrid(xs, zs, indexing="ij")
+        x, z = X.ravel(), Z.ravel()
+        if region is not None:
+            keep = np.asarray(region(x, z), dtype=bool)
+            keep = np.broadcast_to(keep, x.shape)
+            x, z = x[keep], z[keep]
+        return cls(np.column_stack([x, z]), grid.dx * grid.dz / k**2,
+                   spacing=(grid.dx / k, grid.dz / k))
+
+    @classmethod
+    def empty(cls, grid: OverlayGrid, k: int) -> "MarkerSet":
+        """No markers, with the area and spacing of a ``k x k`` per cell lattice."""
+        k = _positive_int(k, "k")
+        return cls(np.empty((0, 2)), grid.dx * grid.dz / k**2, spacing=(grid.dx / k, grid.dz / k))
+
+    def add(self, points) -> None:
+        """Append markers at ``points`` (m, 2) (e.g. from :meth:`Injector.inject`)."""
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        if len(p):
+            self.positions = np.concatenate([self.positions, p])
+
+    # -- size --------------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    @property
+    def n(self) -> int:
+        """Number of markers."""
+        return len(self.positions)
+
+    @property
+    def volume(self) -> float:
+        """Material volume per unit width (m^2): ``n * area``."""
+        return self.n * self.area
+
+    # -- flagging and depth ------------------------------------------------------------------
+    def fluid_cells(self, grid: OverlayGrid) -> np.ndarray:
+        """Bool (ncells,): True where the cell holds at least one marker.  O(n) (bincount).
+
+        Markers outside the domain count for the nearest boundary cell (see
+        :meth:`OverlayGrid.locate`); remove outflow and escaped markers first.
+        """
+        return self.cell_counts(grid) > 0
+
+    def cell_counts(self, grid: OverlayGrid) -> np.ndarray:
+        """Number of markers per cell, int (ncells,)."""
+        return np.bincount(grid.cell_index(self.positions), minlength=grid.ncells)
+
+    def column_depth(self, grid: OverlayGrid) -> np.ndarray:
+        """Equivalent flow depth per column (m), shape (nx,): ``h_i = N_i * area / dx``.
+
+        N_i is the number of markers in column i.  This is the material area of the column
+        divided by its width: mass-consistent, so ``sum(h_i) dx = volume`` exactly, and
+        ``h_i * u_mean`` is the column's flux whenever the marker density is uniform.  For a
+        seeded rectangle of depth d it is exactly d when d is a multiple of dz/k.
+        """
+        i, _ = grid.locate(self.positions)
+        return np.bincount(i, minlength=grid.nx) * (self.area / grid.dx)
+
+    def column_top(self, grid: OverlayGrid) -> np.ndarray:
+        """Highest marker z per column plus half the vertical marker spacing (m); 0 where empty.
+
+        An alternative, surface-following depth for plots (it ignores holes in the column).
+        The vertical spacing is ``spacing[1]``, or ``sqrt(area)`` when the spacing is unknown.
+        """
+        sz = self.spacing[1] if self.spacing is not None else math.sqrt(self.area)
+        top = np.full(grid.nx, -np.inf)
+        if self.n:
+            i, _ = grid.locate(self.positions)
+            np.maximum.at(top, i, self.positions[:, 1])
+        return np.where(np.isfinite(top), top + 0.5 * sz, 0.0)
+
+    # -- motion ------------------------------------------------------------------------------
+    def advect(self, velocity_at: VelocityField, dt: float, grid: OverlayGrid | None = None) -> None:
+        """Move the markers one step of dt (s) by the explicit midpoint rule (RK2).
+
+            x* = x^n + dt/2 u(x^n),    x^{n+1} = x^n + dt u(x*)
+
+        (second order; for a linear field u = A x it equals every 2-stage RK2, amplification
+        I + dt A + dt^2 A^2 / 2).  ``velocity_at(points (m, 2)) -> (m, 2)`` in m/s.  If ``grid``
+        is given, the midpoint stage points are clipped into the closed domain box so that
+        ``velocity_at`` is only asked inside the domain; otherwise it must accept points up to
+        dt/2 |u| outside.
+
+        After the move the impermeable bed and the inlet plane are enforced: markers with z < 0
+        are put back to z = BED_OFFSET, markers with x < 0 to x = BED_OFFSET (a projection,
+        not a reflection; the continuous velocity has w = 0 on the bed, so only the O(dt^3)
+        integration error crosses it).  Markers leaving at x = length or z = height are left
+        for :meth:`remove_outflow` / :meth:`remove_escaped`.
+        """
+        if self.n == 0 or dt == 0:
+            return
+        x = self.positions
+        k1 = _velocity(velocity_at, x)
+        xm = x + (0.5 * dt) * k1
+        if grid is not None:
+            np.clip(xm[:, 0], 0.0, grid.length, out=xm[:, 0])
+            np.clip(xm[:, 1], 0.0, grid.height, out=xm[:, 1])
+        k2 = _velocity(velocity_at, xm)
+        new = x + dt * k2
+        new[new[:, 1] < 0.0, 1] = BED_OFFSET
+        new[new[:, 0] < 0.0, 0] = BED_OFFSET
+        self.positions = new
+
+    def remove(self, mask) -> int:
+        """Remove the markers where ``mask`` (n,) is true; return how many."""
+        mask = np.asarray(mask, dtype=bool)
+        count = int(np.count_nonzero(mask))
+        if count:
+            self.positions = self.positions[~mask]
+        return count
+
+    def remove_outflow(self, grid: OverlayGrid) -> int:
+        """Remove markers with x >= length (left through the outflow); return how many.
+
+        The outflow volume is the returned count times ``area``.
+        """
+        return self.remove(self.positions[:, 0] >= grid.length)
+
+    def remove_escaped(self, grid: OverlayGrid) -> int:
+        """Remove markers with z > height (left through the top of the domain); return how many."""
+        return self.remove(self.positions[:, 1] > grid.height)
+
+
+class Injector:
+    """Markers entering at x = 0 at exactly the inflow flux ``q = integral_0^h_in u_in(z) dz``.
+
+    The inlet is split into horizontal strips of height dz/k (the last one partial when
+    ``inflow_height`` is not a multiple).  Strip s carries the flux ``q_s = integral u_in dz``
+    over the strip (16-point Gauss-Legendre per strip) and has received the area ``A_s = q_s t``
+    by time t.  Every marker has the area ``a = (dx/k)(dz/k)``; marker n = 0, 1, ... of a strip
+    stands for the parcel of inflow area [n a, (n+1) a) and is emitted once the whole parcel has
+    entered, so after time t the strip holds ``N_s = floor(A_s / a)`` markers.  It sits at the
+    strip centre in z and, in x, at the centre of its parcel moved at the strip's mean velocity
+    ``U_s = q_s / h_s``:
+
+        x_n(t) = (A_s(t) - (n + 1/2) a) / h_s,
+
+    independent of how [0, t] was split into steps.  For a uniform profile and full strips the
+    markers form the seeding lattice (spacing dx/k along x, dz/k along z).
+    """
+
+    GAUSS_POINTS = 16
+
+    def __init__(self, grid: OverlayGrid, k: int, inflow_height: float,
+                 velocity_profile: Callable[[np.ndarray], np.ndarray]):
+        k = _positive_int(k, "k")
+        if not 0 < inflow_height <= grid.height:
+            raise ValueError(f"inflow_height must be in (0, {grid.height}], got {inflow_height!r}")
+        self.grid = grid
+        self.k = k
+        self.inflow_height = float(inflow_height)
+        self.velocity_profile = velocity_profile
+        self.area = (grid.dx / k) * (grid.dz / k)
+        self.spacing = (grid.dx / k, grid.dz / k)
+        self.strip_edges = _strip_edges(self.inflow_height, grid.dz / k)
+        self.strip_heights = np.diff(self.strip_edges)
+        self.strip_centres = 0.5 * (self.strip_edges[:-1] + self.strip_edges[1:])
+        self.strip_flux = _strip_integrals(velocity_profile, self.strip_edges, self.GAUSS_POINTS)
+        if np.any(self.strip_flux < 0) or not np.all(np.isfinite(self.strip_flux)):
+            raise ValueError("the inflow profile must be finite and >= 0 on [0, inflow_height]")
+        self.time = 0.0
+        self.emitted = np.zeros(len(self.strip_heights), dtype=np.int64)
+
+    @property
+    def nstrips(self) -> int:
+        return len(self.strip_heights)
+
+    @property
+    def flux(self) -> float:
+        """Inflow flux per unit width q = sum_s q_s (m^2/s)."""
+        return float(self.strip_flux.sum())
+
+    @property
+    def inflow_volume(self) -> float:
+        """Exact inflow volume per unit width since the start, q t (m^2)."""
+        return self.flux * self.time
+
+    @property
+    def injected_volume(self) -> float:
+        """Volume per unit width carried by the emitted markers, (total emitted) * a (m^2).
+
+        ``0 <= inflow_volume - injected_volume < nstrips * a``.
+        """
+        return int(self.emitted.sum()) * self.area
+
+    def inject(self, dt: float) -> np.ndarray:
+        """Advance the inflow by dt (s); return the (m, 2) positions of the markers emitted.
+
+        Positions are those at the end of the interval (they include the motion at U_s since
+        the parcel entered): add them after advecting the existing markers over the same dt.
+        """
+        if dt < 0:
+            raise ValueError(f"dt must be >= 0, got {dt!r}")
+        self.time += float(dt)
+        inflow_area = self.strip_flux * self.time                       # A_s (m^2)
+        total = np.floor(inflow_area / self.area).astype(np.int64)      # N_s = floor(A_s / a)
+        total = np.maximum(total, self.emitted)                          # never take back
+        new = total - self.emitted
+        m = int(new.sum())
+        if m == 0:
+            return np.empty((0, 2))
+        strip = np.repeat(np.arange(self.nstrips), new)
+        # marker numbers n = emitted_s, ..., total_s - 1 of each strip
+        start = np.repeat(self.emitted, new)
+        offset = np.arange(m) - np.repeat(np.cumsum(new) - new, new)
+        number = start + offset
+        x = (inflow_area[strip] - (number + 0.5) * self.area) / self.strip_heights[strip]
+        z = self.strip_centres[strip]
+        self.emitted = total
+        return np.column_stack([x, z])
+
+
+def kappa_for_mean(mean_velocity: float, height: float, alpha: float, beta: float) -> float:
+    """kappa (m/s) of u_in = kappa (alpha - exp(beta z)) with mean ``mean_velocity`` over [0, h].
+
+        (1/h) integral_0^h kappa (alpha - e^{beta z}) dz = U
+        =>  kappa = U h / (alpha h - (e^{beta h} - 1)/beta)
+
+    ``beta`` in 1/m, ``alpha`` dimensionless.  Paper (U = 0.9 m/s, h = 0.15 m, alpha = 1000,
+    beta = 45.9 1/m): kappa = 1.0487e-3 m/s.
+    """
+    denom = alpha * height - math.expm1(beta * height) / beta
+    if not denom > 0:
+        raise ValueError("alpha h - (exp(beta h) - 1)/beta must be > 0 for a positive profile")
+    return mean_velocity * height / denom
+
+
+def inflow_profile(kind: str, mean_velocity: float, height: float, alpha: float = 1000.0,
+                   beta: float = 45.9) -> Callable[[np.ndarray], np.ndarray]:
+    """Vectorised inflow profile u_in(z) (m/s) with mean ``mean_velocity`` over [0, height].
+
+    ``"exponential"``: u_in = kappa (alpha - exp(beta z)), kappa from :func:`kappa_for_mean`;
+    ``"uniform"``: u_in = mean_velocity.  Zero outside [0, height] (the gate wall above).
+    """
+    h = float(height)
+    if kind == "exponential":
+        kappa = kappa_for_mean(mean_velocity, h, alpha, beta)
+        if alpha - math.exp(beta * h) < 0:
+            raise ValueError("alpha < exp(beta h): the exponential profile is negative at the top")
+
+        def u_in(z):
+            z = np.asarray(z, dtype=float)
+            inside = (z >= 0) & (z <= h)
+            return np.where(inside, kappa * (alpha - np.exp(beta * np.clip(z, 0, h))), 0.0)
+    elif kind == "uniform":
+        U = float(mean_velocity)
+
+        def u_in(z):
+            z = np.asarray(z, dtype=float)
+            return np.where((z >= 0) & (z <= h), U, 0.0)
+    else:
+        raise ValueError(f"unknown inflow profile {kind!r}; expected 'exponential' or 'uniform'")
+    u_in.kind = kind
+    u_in.mean_velocity = float(mean_velocity)
+    u_in.height = h
+    return u_in
+
+
+# -- helpers -------------------------------------------------------------------------------------
+def _positive_int(k, name):
+    if int(k) != k or k < 1:
+        raise ValueError(f"{name} must be a positive integer, got {k!r}")
+    return int(k)
+
+
+def _velocity(velocity_at, points):
+    u = np.asarray(velocity_at(points), dtype=float)
+    if u.shape != points.shape:
+        raise ValueError(f"velocity_at returned shape {u.shape}, expected {points.shape}")
+    return u
+
+
+def _strip_edges(height, strip):
+    """Edges 0 = z_0 < z_1 < ... = height, spaced ``strip``; the last strip partial if needed.
+
+    A remainder below 1e-9 strips is round-off (e.g. height = 0.15, strip = 0.015/4), not a strip.
+    """
+    ratio = height / strip
+    n = round(ratio)
+    if abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        n = math.ceil(ratio)
+    n = max(int(n), 1)
+    edges = np.minimum(np.arange(n + 1) * strip, height)
+    edges[-1] = height
+    return edges
+
+
+def _strip_integrals(f, edges, npts):
+    """integral of f over each [edges[s], edges[s+1]] by npts-point Gauss-Legendre."""
+    xi, w = np.polynomial.legendre.leggauss(npts)
+    a, b = edges[:-1, None], edges[1:, None]
+    half = 0.5 * (b - a)
+    z = 0.5 * (a + b) + half * xi[None, :]
+    vals = np.asarray(f(z.ravel()), dtype=float).reshape(z.shape)
+    return (vals * w[None, :]).sum(axis=1) * half[:, 0]

@@ -1,0 +1,330 @@
+"""A simulation: a case built into a discretisation, bed law, stepper and (for chutes) a
+marker free surface; the time loop with scheduled outputs and diagnostics.
+
+    sim = build(load_case("cases/paper/coulomb-d25.toml"))
+    summary = sim.run("runs/coulomb-d25")
+
+Each chute step (DESIGN.md §4): (1) flag fluid cells from the markers, (2) extend the
+velocity into newly filled cells, (3) solve the step system on the fluid cells, (4) advect
+the markers (RK2 midpoint with the FE velocity), (5) delete markers that left at x = L and
+inject markers at the inflow flux.  Layers (x-periodic, fixed depth) skip (1), (2), (4), (5).
+"""
+from __future__ import annotations
+
+import functools
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .basal import make_bed_law
+from .cases import Case, CaseError, case_to_toml
+from .diagnostics import Diagnostics
+from .discretisation import get_scheme
+from .io import (PROFILE_COLUMNS, STATION_COLUMNS, TIMESERIES_COLUMNS, FieldWriter, Table,
+                 atomic_write, prepare_run_directory, write_json)
+from .linsolve import LinearSolveError, resolve_solver
+from .markers import Injector, MarkerSet, OverlayGrid, inflow_profile
+from .rheology import effective_viscosity
+from .stepper import get_stepper
+
+
+class SimulationError(RuntimeError):
+    """The run cannot go on (blow-up, Δt below the floor, failed solve); names time and step."""
+
+
+def build(case: Case) -> "Simulation":
+    """Turn a validated case into a ready simulation."""
+    return Simulation(case)
+
+
+class Simulation:
+    """State and time loop of one run.  ``x`` is the global unknown vector
+    [velocity dofs | pressure dofs] of the discretisation ``disc``."""
+
+    def __init__(self, case: Case):
+        self.case = case
+        g, m, mesh = case.geometry, case.material, case.mesh
+        self.kind = case.kind
+        self.zeta = math.radians(g.inclination_deg)
+        self.gravity = (g.gravity * math.sin(self.zeta), -g.gravity * math.cos(self.zeta))
+        self.viscosity_of = functools.partial(effective_viscosity, viscosity=m.viscosity,
+                                              yield_stress=m.yield_stress,
+                                              regularisation=m.regularisation)
+        try:
+            scheme = get_scheme(case.discretisation.scheme)
+            self.solver = resolve_solver(case.discretisation.solver)
+        except (KeyError, RuntimeError) as exc:
+            raise CaseError(str(exc).strip("'\"")) from None
+        self.disc = scheme(g.length, g.height, mesh.nx, mesh.nz,
+                           periodic_x=(self.kind == "layer"))
+        self.bed = make_bed_law(self.disc, case.basal)
+        self.stepper = get_stepper("backward-euler")()
+        self.diagnostics = Diagnostics(self.disc, case, self.viscosity_of)
+        self.grid = OverlayGrid(g.length, g.height, mesh.nx, mesh.nz)
+        self.t = 0.0
+        self.steps = 0
+        self.solves = 0
+        self.dt_last = 0.0
+        self.dt_range = [math.inf, 0.0]
+        self.timings = {"assembly": 0.0, "solve": 0.0, "markers": 0.0, "diagnostics": 0.0,
+                        "output": 0.0}
+        bed_fixed = self.bed.dirichlet_dofs()
+        fixed, values = [bed_fixed], [np.zeros(len(bed_fixed))]
+        if self.kind == "layer":
+            u0 = case.initial.velocity
+            self.x = self.disc.interpolate(velocity=lambda X, Z: (np.full_like(X, u0),
+                                                                  np.zeros_like(X)))
+            self.active_cells = np.arange(self.disc.ncells)
+            self.markers = None
+            self.volume0 = g.length * g.height
+        else:
+            inf = case.inflow
+            self.inflow_velocity = inflow_profile(inf.profile, inf.mean_velocity, inf.height,
+                                                  inf.alpha, inf.beta)
+            k = mesh.markers_per_cell
+            self.markers = MarkerSet.empty(self.grid, k)
+            self.injector = Injector(self.grid, k, inf.height, self.inflow_velocity)
+            self.outflow_volume = 0.0
+            self.escaped_volume = 0.0
+            self.volume0 = 0.0
+            # inflow x = 0: u = (u_in(z), 0) for z <= h_in, gate wall u = 0 above
+            inlet = self.disc.velocity_dofs_where(lambda X, Z: np.isclose(X, 0.0))
+            loc = self.disc.velocity_dof_locations()[:, inlet]
+            u_in = np.where(inlet % 2 == 0, self.inflow_velocity(loc[1]), 0.0)
+            fixed.append(inlet)
+            values.append(u_in)
+            self.x = np.zeros(self.disc.n_dofs)
+            self.x[inlet] = u_in
+            self.active_cells = np.zeros(0, dtype=np.int64)
+        fixed = np.concatenate(fixed)
+        values = np.concatenate(values)
+        # a dof fixed twice (bed corner at the inlet) keeps its last value (the inflow's)
+        order = np.unique(fixed[::-1], return_index=True)[1]
+        self.fixed = fixed[::-1][order]
+        self.fixed_values = values[::-1][order]
+        self._last_flux_out = 0.0
+
+    # ------------------------------------------------------------------- one step
+    def stable_dt(self) -> float:
+        """Δt = min(dt_max, cfl min(dx/max|u|, dz/max|w|)) over the velocity dofs in use."""
+        tcfg = self.case.time
+        nu = self.disc.n_velocity
+        u = np.abs(self.x[0:nu:2]).max(initial=0.0)
+        w = np.abs(self.x[1:nu:2]).max(initial=0.0)
+        if self.kind == "chute":
+            u = max(u, float(np.max(self.inflow_velocity(self.injector.strip_centres))))
+        rate = max(u / self.disc.dx, w / self.disc.dz)
+        return min(tcfg.dt_max, tcfg.cfl / rate) if rate > 0 else tcfg.dt_max
+
+    def advance(self, dt: float) -> None:
+        """One time step of length dt (s)."""
+        tcfg = self.case.time
+        if self.kind == "chute":
+            t0 = time.perf_counter()
+            self.active_cells = np.nonzero(self.markers.fluid_cells(self.grid))[0]
+            self.timings["markers"] += time.perf_counter() - t0
+        if len(self.active_cells):
+            x_new, info = self.stepper.step(
+                self.disc, self.x, dt, self.active_cells, self.fixed, self.fixed_values,
+                self.bed, self.gravity, self.viscosity_of, tcfg.picard_iterations,
+                tcfg.picard_tolerance, self.solver)
+            for k in ("assembly", "solve"):
+                self.timings[k] += info.timings[k]
+            self.solves += info.solves
+            if not np.all(np.isfinite(x_new)):
+                raise SimulationError(f"non-finite solution at t = {self.t + dt:.6g} s, "
+                                      f"step {self.steps + 1}")
+            self.active_dofs = info.active_dofs
+            if self.kind == "chute":
+                fixed_u = self.fixed[self.fixed < self.disc.n_velocity]
+                known = np.union1d(self._active_velocity_dofs(), fixed_u)
+                x_new, _ = self.disc.extend_velocity(x_new, known)
+            self.x = x_new
+        if self.kind == "chute":
+            t0 = time.perf_counter()
+            self.markers.advect(lambda pts: self.disc.velocity_at(self.x, pts), dt,
+                                grid=self.grid)
+            out = self.markers.remove_outflow(self.grid)
+            esc = self.markers.remove_escaped(self.grid)
+            self.outflow_volume += out * self.markers.area
+            self.escaped_volume += esc * self.markers.area
+            self._last_flux_out = out * self.markers.area / dt
+            self.markers.add(self.injector.inject(dt))
+            self.timings["markers"] += time.perf_counter() - t0
+        self.t += dt
+        self.steps += 1
+        self.dt_last = dt
+        self.dt_range = [min(self.dt_range[0], dt), max(self.dt_range[1], dt)]
+
+    def _active_velocity_dofs(self):
+        e = self.disc._bases(np.asarray(self.active_cells, dtype=np.int64))
+        act = e["active"]
+        return act[act < self.disc.n_velocity]
+
+    # ---------------------------------------------------------------- diagnostics
+    def column_depth(self) -> np.ndarray:
+        """Flow depth per grid column (m): material area in the column / dx (chute, from
+        marker counts), or the layer depth."""
+        if self.kind == "layer":
+            return np.full(self.grid.nx, self.case.geometry.height)
+        return self.markers.column_depth(self.grid)
+
+    def depth_at(self, xs: float) -> float:
+        i = min(int(xs / self.grid.dx), self.grid.nx - 1)
+        return float(self.column_depth()[i])
+
+    def mass_balance(self) -> dict:
+        """Material volumes per unit width (m²): in = exact ∫ inflow flux dt."""
+        if self.kind == "layer":
+            v = self.case.geometry.length * self.case.geometry.height
+            return {"inflow": 0.0, "outflow": 0.0, "escaped": 0.0, "in_domain": v,
+                    "initial": v, "error": 0.0, "relative_error": 0.0}
+        inflow = self.injector.inflow_volume
+        vol = self.markers.volume
+        err = inflow - self.outflow_volume - self.escaped_volume - vol
+        return {"inflow": inflow, "injected": self.injector.injected_volume,
+                "outflow": self.outflow_volume, "escaped": self.escaped_volume,
+                "in_domain": vol, "initial": 0.0, "error": err,
+                "relative_error": err / inflow if inflow > 0 else 0.0,
+                "bound_injection": self.injector.nstrips * self.markers.area}
+
+    # ---------------------------------------------------------------------- loop
+    def run(self, out_dir: str | Path | None = None, progress=None, force: bool = False) -> dict:
+        """Run to case.time.end; write outputs to ``out_dir`` (if given); return the summary."""
+        writer = RunWriter(self, out_dir, force) if out_dir is not None else None
+        wall0 = time.perf_counter()
+        tcfg, every = self.case.time, self.case.output.every
+        t_end = tcfg.end
+        next_out = 0.0
+        status, message = "running", ""
+        try:
+            if writer:
+                writer.record_step()
+                writer.output()
+            next_out = every
+            while self.t < t_end * (1 - 1e-12):
+                target = min(next_out, t_end)
+                dt = min(self.stable_dt(), target - self.t)
+                if dt < tcfg.dt_min and target - self.t > tcfg.dt_min:
+                    raise SimulationError(f"time step {dt:.3g} s below time.dt_min = "
+                                          f"{tcfg.dt_min:.3g} s at t = {self.t:.6g} s, step "
+                                          f"{self.steps + 1}")
+                try:
+                    self.advance(dt)
+                except LinearSolveError as exc:
+                    raise SimulationError(f"{exc} at t = {self.t + dt:.6g} s, step "
+                                          f"{self.steps + 1}") from None
+                if writer:
+                    writer.record_step()
+                if self.t >= target * (1 - 1e-12) - 1e-15:
+                    if target == next_out:
+                        next_out += every
+                    if writer:
+                        writer.output()
+                if progress:
+                    progress.update(self.t, t_end, dt, self.steps)
+            status = "finished"
+        except KeyboardInterrupt:
+            status, message = "interrupted", f"interrupted at t = {self.t:.6g} s"
+            raise
+        except SimulationError as exc:
+            status, message = "failed", str(exc)
+            raise
+        finally:
+            if progress:
+                progress.close()
+            summary = self.summary(status, message, time.perf_counter() - wall0)
+            if writer:
+                writer.close(summary)
+        return summary
+
+    def summary(self, status: str, message: str, wall: float) -> dict:
+        case = self.case
+        T = math.sqrt(case.geometry.length / case.geometry.gravity)
+        out = {
+            "status": status, "message": message, "solver": "femchute-fem",
+            "scheme": self.disc.name, "time_scheme": self.stepper.name,
+            "linear_solver": self.solver, "version": __version__, "case": case.case.name,
+            "kind": self.kind, "bed_law": self.bed.name, "t_end": self.t,
+            "t_end_hat": self.t / T, "steps": self.steps, "solves": self.solves,
+            "dofs": self.disc.n_dofs, "active_dofs": int(getattr(self, "active_dofs", 0)),
+            "cells": self.disc.ncells, "dt_min": self.dt_range[0] if self.steps else None,
+            "dt_max": self.dt_range[1] if self.steps else None, "wall_time_s": wall,
+            "timings_s": dict(self.timings), "mass_balance": self.mass_balance(),
+        }
+        if hasattr(self.bed, "unconverged_steps"):
+            out["active_set_unconverged_steps"] = self.bed.unconverged_steps
+        if self.markers is not None:
+            out["markers"] = len(self.markers)
+        return out
+
+
+class RunWriter:
+    """The run directory: case.toml, summary.json, the CSV tables, fields.xdmf/.h5."""
+
+    def __init__(self, sim: Simulation, out_dir, force=False):
+        self.sim = sim
+        self.dir = prepare_run_directory(out_dir, force=force)
+        atomic_write(self.dir / "case.toml", case_to_toml(sim.case))
+        self.profiles = Table(PROFILE_COLUMNS)
+        self.stations = Table(STATION_COLUMNS)
+        self.series = Table(TIMESERIES_COLUMNS)
+        self.fields = None
+        if sim.case.output.fields:
+            self.fields = FieldWriter(self.dir, sim.disc.vertices, sim.disc.quads)
+        i_mid = min(int(0.5 * sim.grid.nx), sim.grid.nx - 1)
+        self._mid = (i_mid, sim.grid.column_centres()[i_mid])
+
+    def record_step(self):
+        sim = self.sim
+        t0 = time.perf_counter()
+        mb = sim.mass_balance()
+        i_mid, x_mid = self._mid
+        h_mid = sim.column_depth()[i_mid]
+        prof = sim.diagnostics.profiles(sim.x, np.array([x_mid]), np.array([h_mid]))
+        flux_in = sim.injector.flux if sim.kind == "chute" else 0.0
+        self.series.add(t=sim.t, dt=sim.dt_last, volume=mb["in_domain"], flux_in=flux_in,
+                        flux_out=sim._last_flux_out, inflow_volume=mb["inflow"],
+                        outflow_volume=mb["outflow"], mass_error=mb["error"], h_mid=h_mid,
+                        u_mean_mid=prof["u_mean"][0], u_base_mid=prof["u_base"][0],
+                        steps=sim.steps)
+        sim.timings["diagnostics"] += time.perf_counter() - t0
+
+    def output(self):
+        sim = self.sim
+        t0 = time.perf_counter()
+        prof = sim.diagnostics.profiles(sim.x, sim.grid.column_centres(), sim.column_depth())
+        self.profiles.add(t=sim.t, **prof)
+        st = sim.diagnostics.station_profiles(sim.x, sim.depth_at)
+        if len(st["x"]):
+            self.stations.add(t=sim.t, **st)
+        t1 = time.perf_counter()
+        self.profiles.write(self.dir / "profiles.csv")
+        self.stations.write(self.dir / "stations.csv")
+        self.series.write(self.dir / "timeseries.csv")
+        if self.fields is not None:
+            fluid = np.zeros(sim.disc.ncells)
+            fluid[sim.active_cells] = 1.0
+            self.fields.write(sim.t, sim.disc.vertex_fields(sim.x, sim.viscosity_of),
+                              {"fluid": fluid})
+        write_json(self.dir / "summary.json", sim.summary("running", "", 0.0))
+        sim.timings["diagnostics"] += t1 - t0
+        sim.timings["output"] += time.perf_counter() - t1
+
+    def close(self, summary):
+        self.series.write(self.dir / "timeseries.csv")
+        self.profiles.write(self.dir / "profiles.csv")
+        self.stations.write(self.dir / "stations.csv")
+        if self.fields is not None:
+            self.fields.close()
+        write_json(self.dir / "summary.json", summary)
+
+
+def run_case(case: Case, out_dir, quiet: bool = True, force: bool = False) -> dict:
+    """Build and run a case, writing the run directory; returns the summary."""
+    from .progress import Progress
+    sim = build(case)
+    return sim.run(out_dir, progress=None if quiet else Progress(case), force=force)
