@@ -191,8 +191,17 @@ class TaylorHoodQ2Q1:
         self._cache[keyb] = entry
         return entry
 
+    @property
+    def velocity_basis(self) -> Basis:
+        """scikit-fem basis of the velocity on the whole mesh (for verification forms)."""
+        return self._full_u
+
+    @property
+    def pressure_basis(self) -> Basis:
+        return self._full_p
+
     def assemble(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
-                 friction_of=None) -> StepSystem:
+                 friction_of=None, viscosity_field=None) -> StepSystem:
         """Assemble one backward-Euler/Oseen step on the cells ``active_cells``.
 
         x_adv: full vector supplying the advecting velocity and ν_eff (lagged);
@@ -206,8 +215,12 @@ class TaylorHoodQ2Q1:
         nu, npr = self.n_velocity, self.n_pressure
         ua = ub.interpolate(x_adv[:nu])
         g = ua.grad
-        nu_q = viscosity_of(strain_rate_norm(g[0][0], g[0][1], g[1][0], g[1][1]))
-        A = asm(forms.viscous, ub, nu=nu_q) + asm(forms.convection, ub, a=ua.value)
+        if viscosity_field is None:
+            nu_q = viscosity_of(strain_rate_norm(g[0][0], g[0][1], g[1][0], g[1][1]))
+        else:
+            X = np.array(ub.global_coordinates())
+            nu_q = viscosity_field(X[0], X[1])
+        A = asm(forms.viscous, ub, nu=nu_q) + asm(forms.convection, ub, a=np.array(ua))
         A = A + e["M"] / dt
         base = sp.bmat([[A, -e["G"].T], [-e["G"], None]], format="csr")
         gkey = (float(gravity[0]), float(gravity[1]))
@@ -220,7 +233,11 @@ class TaylorHoodQ2Q1:
             return StepSystem(base, zero, zero, rhs, e["active"])
         uf = fbu.interpolate(x_adv[:nu])
         gf = uf.grad
-        nu_f = viscosity_of(strain_rate_norm(gf[0][0], gf[0][1], gf[1][0], gf[1][1]))
+        if viscosity_field is None:
+            nu_f = viscosity_of(strain_rate_norm(gf[0][0], gf[0][1], gf[1][0], gf[1][1]))
+        else:
+            Xf = np.array(fbu.global_coordinates())
+            nu_f = viscosity_field(Xf[0], Xf[1])
         ones = np.ones_like(nu_f)
 
         def bed_operator(c):
@@ -231,8 +248,8 @@ class TaylorHoodQ2Q1:
         normal = bed_operator(ones)
         if friction_of is None:
             return StepSystem(base, zero, normal, rhs, e["active"])
-        xq = fbu.global_coordinates().value[0]
-        ubed = fbu.interpolate(x_old[:nu]).value[0]
+        xq = np.array(fbu.global_coordinates())[0]
+        ubed = np.array(fbu.interpolate(x_old[:nu]))[0]
         c = np.asarray(friction_of(xq, ubed), dtype=float)
         friction = bed_operator(c) if np.any(c != 0.0) else zero
         return StepSystem(base, friction, normal, rhs, e["active"])

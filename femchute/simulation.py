@@ -159,6 +159,17 @@ class Simulation:
         self.dt_last = dt
         self.dt_range = [min(self.dt_range[0], dt), max(self.dt_range[1], dt)]
 
+    def steady_state(self, max_iterations: int = 200, tolerance: float = 1e-11) -> int:
+        """Solve the steady problem (Δt = ∞) by Picard iteration on ν_eff and the advecting
+        velocity, from the current state; returns the number of iterations used."""
+        if len(self.active_cells) == 0:
+            raise SimulationError("steady_state needs fluid cells")
+        x_new, info = self.stepper.step(
+            self.disc, self.x, math.inf, self.active_cells, self.fixed, self.fixed_values,
+            self.bed, self.gravity, self.viscosity_of, max_iterations, tolerance, self.solver)
+        self.x = x_new
+        return info.solves
+
     def _active_velocity_dofs(self):
         e = self.disc._bases(np.asarray(self.active_cells, dtype=np.int64))
         act = e["active"]

@@ -1,0 +1,122 @@
+"""Case files: every bad-input class gives a one-line message naming the key, never a
+traceback; overrides go through the same validation; the resolved case round-trips."""
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from femchute.cases import CaseError, case_to_toml, load_case, parse_case
+
+ROOT = Path(__file__).resolve().parents[1]
+CASE = ROOT / "cases" / "paper" / "coulomb-d25-coarse.toml"
+
+
+def all_cases():
+    return sorted((ROOT / "cases").rglob("*.toml"))
+
+
+@pytest.mark.parametrize("path", all_cases(), ids=lambda p: p.name)
+def test_every_shipped_case_loads_and_round_trips(path):
+    case = load_case(path)
+    again = parse_case(tomllib.loads(case_to_toml(case)))
+    assert again.to_dict() == case.to_dict()
+
+
+BAD = [
+    (["mesh.nx=0"], "mesh.nx = 0: must be > 0"),
+    (["mesh.nz=-3"], "mesh.nz = -3: must be > 0"),
+    (["mesh.nx=2.5"], "mesh.nx = 2.5: must be an integer"),
+    (["material.viscosity=0"], "material.viscosity = 0.0: must be > 0"),
+    (["material.viscosity=-1"], "material.viscosity = -1.0: must be > 0"),
+    (["material.yield_stress=-0.1"], "material.yield_stress = -0.1: must be >= 0"),
+    (["basal.friction_angle_deg=90"], "basal.friction_angle_deg = 90.0: must be in [0, 90)"),
+    (["basal.friction_angle_deg=-1"], "basal.friction_angle_deg = -1.0: must be in [0, 90)"),
+    (["geometry.inclination_deg=90"], "geometry.inclination_deg = 90.0: must be in (-90, 90)"),
+    (["geometry.inclination_deg=-95"], "geometry.inclination_deg = -95.0: must be in (-90, 90)"),
+    (["time.end=0"], "time.end = 0.0: must be > 0"),
+    (["output.every=-1"], "output.every = -1.0: must be > 0"),
+    (["output.stations=[0.5, 1.5]"], "output.stations contains 1.5: must lie in"),
+    (["basal.law='slip'"], "basal.law = 'slip': must be one of"),
+    (["basal.frction_angle_deg=3"], "unknown key basal.frction_angle_deg (did you mean "
+                                    "'friction_angle_deg'?)"),
+    (["mesh.nx='ten'"], "mesh.nx = 'ten': must be an integer"),
+    (["material.viscosity=nan"], "material.viscosity = nan: must be a finite number"),
+    (["nosection.key=1"], "unknown section [nosection]"),
+    (["mesh.nx"], "must be section.key=value"),
+    (["initial.velocity=1"], "section [initial] is for kind = 'layer'"),
+]
+
+
+@pytest.mark.parametrize("overrides,message", BAD, ids=[b[0][0] for b in BAD])
+def test_bad_values_name_the_key(overrides, message):
+    with pytest.raises(CaseError) as err:
+        load_case(CASE, overrides)
+    text = str(err.value)
+    assert message in text
+    assert "\n" not in text
+
+
+def test_missing_required_key_and_section(tmp_path):
+    data = CASE.read_text()
+    (tmp_path / "a.toml").write_text(data.replace("viscosity = 0.01\n", ""))
+    with pytest.raises(CaseError, match=r"missing required key material.viscosity"):
+        load_case(tmp_path / "a.toml")
+    start = data.index("[inflow]")
+    end = data.index("[mesh]")
+    (tmp_path / "b.toml").write_text(data[:start] + data[end:])
+    with pytest.raises(CaseError, match=r"missing required section \[inflow\]"):
+        load_case(tmp_path / "b.toml")
+    (tmp_path / "c.toml").write_text(data.replace('law = "coulomb"', 'law = "coulomb"\n'
+                                                  'law = "no-slip"'))
+    with pytest.raises(CaseError, match=r"malformed TOML.*line"):
+        load_case(tmp_path / "c.toml")
+
+
+def test_only_contract_keys_run_with_defaults(tmp_path):
+    """A case with only DESIGN.md §6's keys (no optional ones) is valid."""
+    text = """
+[case]
+name = "minimal"
+kind = "chute"
+[geometry]
+length = 1.0
+height = 0.25
+inclination_deg = 45.0
+[material]
+viscosity = 0.01
+yield_stress = 0.04
+regularisation = 100.0
+[basal]
+law = "coulomb"
+friction_angle_deg = 25.0
+[inflow]
+height = 0.15
+mean_velocity = 0.9
+[mesh]
+nx = 10
+nz = 4
+[time]
+end = 0.1
+[output]
+every = 0.05
+"""
+    (tmp_path / "m.toml").write_text(text)
+    case = load_case(tmp_path / "m.toml")
+    assert case.material.density == 1500.0 and case.inflow.profile == "exponential"
+    assert case.stations == [0.25, 0.5, 0.75]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["run", str(CASE), "--set", "mesh.nx=0"], "mesh.nx = 0: must be > 0"),
+    (["run", "does-not-exist.toml"], "cannot read case file"),
+    (["run", str(CASE), "--set", "discretisation.scheme='nope'"], "unknown; registered"),
+])
+def test_cli_errors_are_one_line_without_traceback(args, message, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "femchute.cli", *args, "--out",
+                        str(tmp_path / "o")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert message in r.stderr
+    assert "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
