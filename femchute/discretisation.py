@@ -159,6 +159,10 @@ class TaylorHoodQ2Q1:
         """Velocity dofs on the bed z = 0."""
         return self.velocity_dofs_where(lambda x, z: np.isclose(z, 0.0), component)
 
+    def velocity_dofs_of_cells(self, cells) -> np.ndarray:
+        """Sorted velocity dofs that touch the given cells."""
+        return np.unique(self._full_u.element_dofs[:, np.asarray(cells, dtype=np.int64)])
+
     def cells_containing(self, points: np.ndarray) -> np.ndarray:
         """Cell index e = i nz + j of each point (MeshQuad.init_tensor ordering)."""
         i, j, _, _ = self._locate(points)
@@ -200,9 +204,10 @@ class TaylorHoodQ2Q1:
     def pressure_basis(self) -> Basis:
         return self._full_p
 
-    def assemble(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
-                 friction_of=None, viscosity_field=None) -> StepSystem:
-        """Assemble one backward-Euler/Oseen step on the cells ``active_cells``.
+    def assemble_generic(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
+                         friction_of=None, viscosity_field=None) -> StepSystem:
+        """Assemble one step with scikit-fem's generic ``asm`` and the forms of
+        :mod:`femchute.forms`: the reference that :meth:`assemble` is tested against.
 
         x_adv: full vector supplying the advecting velocity and ν_eff (lagged);
         x_old: full vector with uⁿ (for the mass term); gravity: (g_x, g_z) (m/s²);
@@ -253,6 +258,124 @@ class TaylorHoodQ2Q1:
         c = np.asarray(friction_of(xq, ubed), dtype=float)
         friction = bed_operator(c) if np.any(c != 0.0) else zero
         return StepSystem(base, friction, normal, rhs, e["active"])
+
+    # ------------------------------------------------------ structured fast assembly
+    def _reference(self):
+        """Element matrices shared by all cells (every cell is the same dx × dz rectangle).
+
+        From scikit-fem's basis on cell 0: values Φ[i, c, q] and gradients dΦ[i, c, d, q]
+        of the 18 local velocity functions, Ψ[k, q] of the 4 pressure functions, weights
+        w[q] (3 × 3 Gauss); the same on the bed edge of cell 0.  A cell's matrices are then
+        contractions with per-quadrature-point coefficients (ν_eff, advecting velocity)."""
+        if hasattr(self, "_ref"):
+            return self._ref
+        ub, pb = self._full_u, self._full_p
+        Phi = np.array([np.array(b[0])[:, 0, :] for b in ub.basis])            # (18, 2, 9)
+        dPhi = np.array([np.array(b[0].grad)[:, :, 0, :] for b in ub.basis])   # (18, 2, 2, 9)
+        Psi = np.array([np.array(b[0])[0, :] for b in pb.basis])               # (4, 9)
+        w = np.array(ub.dx[0])                                                  # (9,)
+        sym = 0.5 * (dPhi + dPhi.transpose(0, 2, 1, 3))
+        ref = dict(
+            Phi=Phi, dPhi=dPhi, w=w,
+            mass=np.einsum("icq,jcq,q->ij", Phi, Phi, w),
+            div=np.einsum("kq,jccq,q->kj", Psi, dPhi, w),
+            visc=2.0 * np.einsum("icdq,jcdq,q->qij", sym, sym, w),             # (9, 18, 18)
+            conv=np.einsum("icq,jcdq,q->dqij", Phi, dPhi, w),                  # (2, 9, 18, 18)
+            load=np.einsum("icq,q->ci", Phi, w),                                # (2, 18)
+            udofs=ub.element_dofs, pdofs=pb.element_dofs,
+        )
+        cell0_bed = self.bed_facets[self.mesh.f2t[0, self.bed_facets] == 0]
+        fb = FacetBasis(self.mesh, self.velocity_element, facets=cell0_bed,
+                        intorder=self.intorder)
+        fp = fb.with_element(self.pressure_element)
+        assert (fb.element_dofs[:, 0] == ub.element_dofs[:, 0]).all()
+        ref.update(
+            bPhi=np.array([np.array(b[0])[0, 0, :] for b in fb.basis]),           # (18, 3) u_x
+            bdPhi=np.array([np.array(b[0].grad)[:, :, 0, :] for b in fb.basis]),  # (18,2,2,3)
+            bPsi=np.array([np.array(b[0])[0, :] for b in fp.basis]),              # (4, 3)
+            bw=np.array(fb.dx[0]),
+            bx=np.array(fb.global_coordinates())[0, 0, :],                        # (3,) in cell 0
+        )
+        self._ref = ref
+        return ref
+
+    @staticmethod
+    def _coo(rows, cols, vals, shape):
+        return sp.coo_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=shape)
+
+    def assemble(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
+                 friction_of=None, viscosity_field=None) -> StepSystem:
+        """Assemble one backward-Euler/Oseen step on the cells ``active_cells``.
+
+        Same system as :meth:`assemble_generic` (tested to round-off) from the shared element
+        matrices of :meth:`_reference`: K_e = Σ_q ν_eq K_q + Σ_{q,d} a_{d,eq} C_{dq} + M/Δt,
+        gathered into one sparse matrix.  Arguments as for :meth:`assemble_generic`.
+        """
+        if viscosity_field is not None:
+            return self.assemble_generic(active_cells, x_adv, x_old, dt, gravity,
+                                         viscosity_of, friction_of, viscosity_field)
+        r = self._reference()
+        cells = np.asarray(active_cells, dtype=np.int64)
+        nu, npr = self.n_velocity, self.n_pressure
+        n = nu + npr
+        ud = r["udofs"][:, cells]                                  # (18, ne)
+        pd = r["pdofs"][:, cells] + nu                             # (4, ne)
+        xe = x_adv[ud]                                             # (18, ne)
+        grad = np.einsum("ie,icdq->ecdq", xe, r["dPhi"])          # (ne, 2, 2, 9)
+        adv = np.einsum("ie,icq->ecq", xe, r["Phi"])              # (ne, 2, 9)
+        nu_q = viscosity_of(strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1], grad[:, 1, 0],
+                                             grad[:, 1, 1]))      # (ne, 9)
+        inv_dt = 0.0 if not np.isfinite(dt) else 1.0 / dt
+        Ae = (np.einsum("eq,qij->eij", nu_q, r["visc"])
+              + np.einsum("edq,dqij->eij", adv, r["conv"]) + inv_dt * r["mass"][None])
+        De = np.broadcast_to(-r["div"], (len(cells),) + r["div"].shape)     # (ne, 4, 18)
+        rows = np.concatenate([np.broadcast_to(ud.T[:, :, None], Ae.shape).ravel(),
+                               np.broadcast_to(ud.T[:, :, None], (len(cells), 18, 4)).ravel(),
+                               np.broadcast_to(pd.T[:, :, None], De.shape).ravel()])
+        cols = np.concatenate([np.broadcast_to(ud.T[:, None, :], Ae.shape).ravel(),
+                               np.broadcast_to(pd.T[:, None, :], (len(cells), 18, 4)).ravel(),
+                               np.broadcast_to(ud.T[:, None, :], De.shape).ravel()])
+        vals = np.concatenate([Ae.ravel(), De.transpose(0, 2, 1).ravel(), De.ravel()])
+        base = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+        rhs = np.zeros(n)
+        fe = gravity[0] * r["load"][0] + gravity[1] * r["load"][1]             # (18,)
+        rhs[:nu] = np.bincount(ud.ravel(), weights=np.broadcast_to(fe[:, None], ud.shape).ravel(),
+                               minlength=nu)
+        if inv_dt:
+            me = inv_dt * (r["mass"] @ x_old[ud])                                 # (18, ne)
+            rhs[:nu] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=nu)
+        active = np.union1d(np.unique(ud), np.unique(pd))
+        zero = sp.csr_matrix((n, n))
+        bed_cells = cells[cells % self.nz == 0]
+        if len(bed_cells) == 0:
+            return StepSystem(base, zero, zero, rhs, active)
+        bud = r["udofs"][:, bed_cells]                              # (18, nb)
+        bpd = r["pdofs"][:, bed_cells] + nu
+        bg = np.einsum("ie,icdq->ecdq", x_adv[bud], r["bdPhi"])     # (nb, 2, 2, 3)
+        nu_b = viscosity_of(strain_rate_norm(bg[:, 0, 0], bg[:, 0, 1], bg[:, 1, 0],
+                                             bg[:, 1, 1]))          # (nb, 3)
+
+        def bed_operator(c):
+            # ∫ c (p + 2 ν ∂x u) v_x ds on each bed edge: (nb, 18, 4) and (nb, 18, 18)
+            cw = c * r["bw"][None, :]
+            Bp = np.einsum("eq,iq,kq->eik", cw, r["bPhi"], r["bPsi"])
+            Bv = np.einsum("eq,iq,jq->eij", 2.0 * cw * nu_b, r["bPhi"], r["bdPhi"][:, 0, 0, :])
+            nb = len(bed_cells)
+            rr = np.concatenate([np.broadcast_to(bud.T[:, :, None], Bv.shape).ravel(),
+                                 np.broadcast_to(bud.T[:, :, None], Bp.shape).ravel()])
+            cc = np.concatenate([np.broadcast_to(bud.T[:, None, :], Bv.shape).ravel(),
+                                 np.broadcast_to(bpd.T[:, None, :], (nb, 18, 4)).ravel()])
+            return sp.csr_matrix((np.concatenate([Bv.ravel(), Bp.ravel()]), (rr, cc)),
+                                 shape=(n, n))
+
+        normal = bed_operator(np.ones_like(nu_b))
+        if friction_of is None:
+            return StepSystem(base, zero, normal, rhs, active)
+        xq = (bed_cells // self.nz)[:, None] * self.dx + r["bx"][None, :]
+        ubed = np.einsum("ie,iq->eq", x_old[bud], r["bPhi"])
+        c = np.asarray(friction_of(xq, ubed), dtype=float)
+        friction = bed_operator(c) if np.any(c != 0.0) else zero
+        return StepSystem(base, friction, normal, rhs, active)
 
     # ------------------------------------------------------------ evaluation at points
     def _locate(self, points):

@@ -172,6 +172,30 @@ class MarkerSet:
         i, _ = grid.locate(self.positions)
         return np.bincount(i, minlength=grid.nx) * (self.area / grid.dx)
 
+    def kernel_depth(self, grid: OverlayGrid) -> np.ndarray:
+        """Flow depth at the column centres (m), smoothed: ``h(x_i) = sum_m area K(x_i - x_m)``.
+
+        K is the hat function of half-width dx (integral 1), so each marker spreads its area
+        over the two nearest column centres in proportion to its distance (cloud-in-cell).
+        The part of the hat beyond x = 0 or x = L is mirrored back (a uniform layer gives its
+        depth up to the ends).  Mass-consistent like :meth:`column_depth` (sum h_i dx = volume
+        exactly) but without the jump of a count when a marker crosses a
+        column boundary; this is femchute's flow-depth definition in profiles.csv.
+        """
+        h = np.zeros(grid.nx)
+        if not self.n:
+            return h
+        s = self.positions[:, 0] / grid.dx - 0.5        # position in column-centre units
+        # within dx/2 of an end the hat's outer part is mirrored back onto the end column,
+        # which is the same as giving the end column the whole weight: clip
+        s = np.clip(s, 0.0, grid.nx - 1)
+        i0 = np.floor(s).astype(np.int64)
+        f = s - i0
+        i1 = np.minimum(i0 + 1, grid.nx - 1)
+        h += np.bincount(i0, weights=1.0 - f, minlength=grid.nx)
+        h += np.bincount(i1, weights=f, minlength=grid.nx)
+        return h * (self.area / grid.dx)
+
     def column_top(self, grid: OverlayGrid) -> np.ndarray:
         """Highest marker z per column plus half the vertical marker spacing (m); 0 where empty.
 

@@ -171,17 +171,16 @@ class Simulation:
         return info.solves
 
     def _active_velocity_dofs(self):
-        e = self.disc._bases(np.asarray(self.active_cells, dtype=np.int64))
-        act = e["active"]
-        return act[act < self.disc.n_velocity]
+        return self.disc.velocity_dofs_of_cells(self.active_cells)
 
     # ---------------------------------------------------------------- diagnostics
     def column_depth(self) -> np.ndarray:
-        """Flow depth per grid column (m): material area in the column / dx (chute, from
-        marker counts), or the layer depth."""
+        """Flow depth at the grid-column centres (m): for chutes the markers' area spread by
+        a hat kernel of half-width dx (MarkerSet.kernel_depth: mass-consistent, smooth as
+        markers cross columns); for layers the layer depth."""
         if self.kind == "layer":
             return np.full(self.grid.nx, self.case.geometry.height)
-        return self.markers.column_depth(self.grid)
+        return self.markers.kernel_depth(self.grid)
 
     def depth_at(self, xs: float) -> float:
         i = min(int(xs / self.grid.dx), self.grid.nx - 1)
