@@ -71,10 +71,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nfemchute: interrupted; outputs so far are in {out}", file=sys.stderr)
         return 130
     mb = summary["mass_balance"]
+    balance = ""
+    if case.kind == "chute":
+        balance = (f"; inflow - outflow - in domain = {mb['error']:.3e} m^2 "
+                   f"({mb['relative_error']:.2%} of the inflow: inflow not yet emitted as "
+                   f"markers, bound {mb['bound_injection']:.2e} m^2)")
     print(f"{case.case.name}: finished t = {summary['t_end']:.4g} s "
           f"(t/T = {summary['t_end_hat']:.3f}) in {summary['steps']} steps, "
-          f"{summary['wall_time_s']:.1f} s wall; mass balance relative error "
-          f"{mb['relative_error']:.2e}; outputs in {out}")
+          f"{summary['wall_time_s']:.1f} s wall{balance}; outputs in {out}")
     return 0
 
 

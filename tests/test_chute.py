@@ -1,0 +1,109 @@
+"""Verification ladder 3: the free-surface chute (DESIGN.md §4, §7).
+
+* a horizontal pool at rest in a closed box stays at rest with hydrostatic pressure;
+* the mass balance of a coarse chute run closes;
+* in quasi-steady state h·ū equals the inflow flux along the channel (coarse Coulomb case);
+* the chute's output files carry the documented columns.
+"""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from femchute.cases import load_case
+from femchute.io import read_csv
+from femchute.markers import Injector, MarkerSet
+from femchute.simulation import build
+from test_run_outputs import check_run_directory
+
+ROOT = Path(__file__).resolve().parents[1]
+COARSE = ROOT / "cases" / "paper" / "coulomb-d25-coarse.toml"
+T = math.sqrt(1.0 / 9.81)
+
+
+def test_pool_at_rest_stays_at_rest_with_hydrostatic_pressure():
+    """ζ = 0, gate closed, a wall at x = L, material seeded to depth d = 0.05 m.
+
+    u = 0 with p = g (z_top − z) is the exact discrete solution (p is linear, in Q1, and
+    balances gravity cell by cell), where z_top is the top of the fluid cells (the FE region;
+    the free-surface condition holds there, up to dz above the markers: the MAC method's
+    first-order surface position).  So the spurious velocities are round-off: bound 1e-10 m/s
+    (|g| Δt times the solver's relative accuracy 1e-8, times 100 steps, with margin)."""
+    case = load_case(COARSE, ["geometry.inclination_deg=0.0", "basal.law='no-slip'",
+                              "mesh.nx=20", "mesh.nz=10", "geometry.length=0.4",
+                              "geometry.height=0.1", "inflow.height=0.05",
+                              "output.stations=[0.2]"])
+    sim = build(case)
+    grid, k = sim.grid, case.mesh.markers_per_cell
+    depth = 0.047                               # cuts the 5th row of cells (dz = 0.01)
+    sim.markers = MarkerSet.seed(grid, k, lambda x, z: z < depth)
+    sim.injector = Injector(grid, k, case.inflow.height, lambda z: 0.0 * z)
+    sim.fixed_values = np.zeros_like(sim.fixed_values)            # gate closed
+    sim.x[:] = 0.0
+    wall = sim.disc.velocity_dofs_where(lambda x, z: np.isclose(x, case.geometry.length))
+    sim.fixed = np.concatenate([sim.fixed, wall])
+    sim.fixed_values = np.concatenate([sim.fixed_values, np.zeros(len(wall))])
+    start = sim.markers.positions.copy()
+    for _ in range(100):
+        sim.advance(2e-3)
+    nu = sim.disc.n_velocity
+    assert np.max(np.abs(sim.x[:nu])) < 1e-10
+    assert np.max(np.abs(sim.markers.positions - start)) < 1e-10
+    z_top = math.ceil(depth / grid.dz) * grid.dz
+    z = np.linspace(0.0, z_top, 11)
+    pts = np.column_stack([np.full_like(z, 0.2), z])
+    np.testing.assert_allclose(sim.disc.pressure_at(sim.x, pts), 9.81 * (z_top - z),
+                               atol=1e-9 * 9.81 * z_top)
+
+
+@pytest.fixture(scope="module")
+def long_coarse_run(tmp_path_factory):
+    """The coarse Coulomb δ = 25° case to t̂ = 3.5 (quasi-steady everywhere: the front
+    leaves the channel at t̂ ≈ 1.5, the outflow rate is within 1 % of the inflow after 3)."""
+    out = tmp_path_factory.mktemp("chute") / "run"
+    case = load_case(COARSE, [f"time.end={3.5 * T}"])
+    sim = build(case)
+    summary = sim.run(out)
+    return case, sim, summary, out
+
+
+def test_chute_outputs_carry_the_documented_columns(long_coarse_run):
+    case, sim, summary, out = long_coarse_run
+    check_run_directory(out)
+    stations = read_csv(out / "stations.csv")
+    assert set(np.round(np.unique(stations["x"]), 12)) == set(case.stations)
+
+
+def test_mass_balance_closes(long_coarse_run):
+    """inflow (exact ∫ flux dt) − outflow − in domain = the inflow not yet emitted as markers,
+    which lies in [0, one marker area per inlet strip) by construction of the injector."""
+    case, sim, summary, out = long_coarse_run
+    mb = summary["mass_balance"]
+    assert 0.0 <= mb["error"] < mb["bound_injection"]
+    assert mb["escaped"] == 0.0
+    assert mb["outflow"] > 0.5 * mb["inflow"]
+    # the flow depth is mass-consistent: Σ h dx = material volume
+    assert sim.column_depth().sum() * sim.grid.dx == pytest.approx(mb["in_domain"], rel=1e-12)
+    series = read_csv(out / "timeseries.csv")
+    assert np.all(np.abs(series["mass_error"]) < mb["bound_injection"])
+
+
+def test_quasi_steady_flux_equals_the_inflow_along_the_channel(long_coarse_run):
+    """Time mean over t̂ ∈ (3, 3.5] of h ū at every column centre but the first (x = dx/2,
+    where the depth kernel is clipped at the inlet and the depth falls steeply) within 5 % of
+    U h_in = 0.135 m²/s.  Measured: within 1.8 %; the first column 11 % low."""
+    case, sim, summary, out = long_coarse_run
+    p = read_csv(out / "profiles.csv")
+    times = np.unique(p["t"])
+    late = times[times > 3.0 * T]
+    assert len(late) >= 5
+    flux = np.mean([(p["h"] * p["u_mean"])[p["t"] == t] for t in late], axis=0)
+    q_in = case.inflow.mean_velocity * case.inflow.height
+    ratio = flux[1:] / q_in
+    print("h u_mean / q_in:", np.round(ratio, 3))
+    assert np.all(np.abs(ratio - 1.0) < 0.05)
+    series = read_csv(out / "timeseries.csv")
+    m = series["t"] > 3.0 * T
+    outflow = np.sum(series["flux_out"][m] * series["dt"][m]) / np.sum(series["dt"][m])
+    assert outflow == pytest.approx(q_in, rel=0.05)
