@@ -148,6 +148,7 @@ class Time:
     dt_max: float = key(1e-3, unit="s", doc="largest time step", check=POS)
     dt_min: float = key(1e-7, unit="s", doc="a step below this stops the run as failed",
                         check=POS)
+    scheme: str = key("backward-euler", doc="time stepper (see `femchute schemes`)")
     picard_iterations: int = key(1, doc="Picard sweeps per step for nu_eff and convection "
                                  "(1: fully lagged, semi-implicit)", check=POS)
     picard_tolerance: float = key(1e-6, doc="relative change of u that ends the Picard sweeps",
@@ -162,6 +163,8 @@ class Output:
                          "(stations.csv); default: x = L/4, L/2, 3L/4")
     fields: bool = key(True, doc="write fields.xdmf/.h5")
     points_per_depth: int = key(21, doc="points through the depth at each station", check=POS)
+    checkpoint_every: float = key(0.0, unit="s", doc="checkpoint interval (0: a checkpoint at "
+                                  "every output time)", check=NONNEG)
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,8 @@ summary.json says "failed"); 2 bad input (case file, override, output directory)
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import sys
 from pathlib import Path
 
@@ -28,7 +30,15 @@ def _parser() -> argparse.ArgumentParser:
     chk.add_argument("case")
     chk.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     sub.add_parser("schemes", help="list the registered discretisations and time steppers")
+    for module in _COMMAND_MODULES:
+        importlib.import_module(module).add_command(sub)
     return ap
+
+
+#: modules that add a sub-command: each has ``add_command(subparsers)``, which adds its
+#: parser and sets ``func`` (args -> exit code) with ``set_defaults``
+_COMMAND_MODULES = [m for m in ("femchute.plots", "femchute.sweep", "femchute.convergence")
+                    if importlib.util.find_spec(m) is not None]
 
 
 def _error(msg: str, code: int) -> int:
@@ -38,6 +48,11 @@ def _error(msg: str, code: int) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if getattr(args, "func", None) is not None:
+        try:
+            return args.func(args)
+        except CaseError as exc:
+            return _error(str(exc), 2)
     if args.command == "schemes":
         from .discretisation import schemes
         from .stepper import steppers

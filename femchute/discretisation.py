@@ -528,3 +528,10 @@ class TaylorHoodQ2Q1:
         return {"velocity_L2": np.sqrt(eu.assemble(qb, uh=uh)),
                 "velocity_H1": np.sqrt(egu.assemble(qb, uh=uh)),
                 "pressure_L2": np.sqrt(ep.assemble(qb, ph=pq))}
+
+
+# further element pairs register themselves on import
+import importlib.util as _ilu  # noqa: E402
+
+if _ilu.find_spec("femchute.pairs") is not None:
+    from . import pairs  # noqa: E402,F401

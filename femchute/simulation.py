@@ -55,13 +55,14 @@ class Simulation:
                                               regularisation=m.regularisation)
         try:
             scheme = get_scheme(case.discretisation.scheme)
+            stepper = get_stepper(case.time.scheme)
             self.solver = resolve_solver(case.discretisation.solver)
         except (KeyError, RuntimeError) as exc:
             raise CaseError(str(exc).strip("'\"")) from None
         self.disc = scheme(g.length, g.height, mesh.nx, mesh.nz,
                            periodic_x=(self.kind == "layer"))
         self.bed = make_bed_law(self.disc, case.basal)
-        self.stepper = get_stepper("backward-euler")()
+        self.stepper = stepper()
         self.diagnostics = Diagnostics(self.disc, case, self.viscosity_of)
         self.grid = OverlayGrid(g.length, g.height, mesh.nx, mesh.nz)
         self.t = 0.0
