@@ -348,9 +348,16 @@ def _check_consistency(case: Case) -> None:
         if inf.height > g.height:
             raise CaseError(f"inflow.height = {inf.height!r}: must be <= geometry.height = "
                             f"{g.height}")
-        if inf.profile == "exponential" and math.exp(inf.beta * inf.height) >= inf.alpha:
-            raise CaseError(f"inflow.alpha = {inf.alpha!r}: must exceed exp(beta height) = "
-                            f"{math.exp(inf.beta * inf.height):.6g} so that u_in >= 0")
+        if inf.profile == "exponential" and inf.beta * inf.height >= math.log(inf.alpha):
+            raise CaseError(f"inflow.alpha = {inf.alpha!r}: must exceed exp(inflow.beta "
+                            f"inflow.height) = exp({inf.beta!r} * {inf.height!r}) so that "
+                            "u_in >= 0")
+    m = case.mesh
+    if m.nx > 100_000 or m.nz > 100_000 or m.nx * m.nz > 20_000_000:
+        raise CaseError(f"mesh.nx = {m.nx}, mesh.nz = {m.nz}: at most 100000 each and 2e7 "
+                        "cells in all")
+    if m.markers_per_cell > 20:
+        raise CaseError(f"mesh.markers_per_cell = {m.markers_per_cell}: at most 20")
     if case.time.dt_min >= case.time.dt_max:
         raise CaseError(f"time.dt_min = {case.time.dt_min!r}: must be < time.dt_max = "
                         f"{case.time.dt_max!r}")

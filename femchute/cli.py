@@ -19,7 +19,10 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="femchute", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a case")
-    run.add_argument("case", help="case file (TOML)")
+    run.add_argument("case", nargs="?", help="case file (TOML); omit with --resume")
+    run.add_argument("--resume", metavar="DIR",
+                     help="continue the interrupted or failed run in DIR from its checkpoint "
+                          "(DIR/case.toml; --set may change only time.end and output.*)")
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                      help="override a case key (repeatable)")
     run.add_argument("--out", help="output directory (default runs/<case name>)")
@@ -63,8 +66,21 @@ def main(argv: list[str] | None = None) -> int:
         for name, cls in steppers().items():
             print(f"  {name:24s} {(cls.__doc__ or '').strip().splitlines()[0]}")
         return 0
+    resume = getattr(args, "resume", None)
     try:
-        case = load_case(args.case, args.set)
+        if resume:
+            if args.case:
+                raise CaseError("give either CASE or --resume DIR, not both")
+            bad = [s for s in args.set if not s.split("=", 1)[0].strip().startswith(
+                ("time.end", "output."))]
+            if bad:
+                raise CaseError(f"--resume: override {bad[0]!r} would change the run; only "
+                                "time.end and output.* may change")
+            case = load_case(Path(resume) / "case.toml", args.set)
+        elif not args.case:
+            raise CaseError("missing CASE (or --resume DIR)")
+        else:
+            case = load_case(args.case, args.set)
     except CaseError as exc:
         return _error(str(exc), 2)
     if args.command == "check":
@@ -73,9 +89,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from .io import RunDirectoryError
     from .simulation import SimulationError, run_case
-    out = Path(args.out) if args.out else Path("runs") / case.case.name
+    out = Path(resume) if resume else (Path(args.out) if args.out else
+                                       Path("runs") / case.case.name)
     try:
-        summary = run_case(case, out, quiet=args.quiet, force=args.force)
+        summary = run_case(case, out, quiet=args.quiet, force=args.force, resume=bool(resume))
     except RunDirectoryError as exc:
         return _error(str(exc), 2)
     except CaseError as exc:

@@ -131,8 +131,9 @@ class FieldWriter:
 
     meshio's writer opens its .h5 in the current working directory; this subclass opens it
     beside the .xdmf instead.  Data are written on the quad mesh of the grid vertices:
-    point data (u, w, p, nu_eff) and cell data (fluid).  The .xdmf is (re)written on close;
-    readers should open it after the run (ParaView: 'Xdmf3 Reader').
+    point data (u, w, p, nu_eff) and cell data (fluid).  The .h5 grows step by step (flushed
+    after each); the .xdmf is rewritten atomically after each step and lists only complete
+    steps, so it can be opened during a run (ParaView: 'Xdmf3 Reader').
     """
 
     def __init__(self, directory: str | Path, points: np.ndarray, quads: np.ndarray):
@@ -146,17 +147,30 @@ class FieldWriter:
                 self.h5_file = h5py.File(self.h5_filename, "w")
                 return self
 
+            def write_xml_atomic(self):
+                from meshio.xdmf.time_series import write_xml
+                tmp = self.filename.with_name(f".{self.filename.name}.tmp")
+                write_xml(tmp, self.xdmf_file)
+                os.replace(tmp, self.filename)
+
+            def __exit__(self, *_):
+                self.write_xml_atomic()
+                self.h5_file.close()
+
         self.path = Path(directory) / "fields.xdmf"
         self._w = _Writer(self.path)
         self._w.__enter__()
         pts = np.column_stack([points, np.zeros(len(points))])
         self._w.write_points_cells(pts, [meshio.CellBlock("quad", np.asarray(quads))])
+        self.count = 0
 
     def write(self, t: float, point_data: dict, cell_data: dict) -> None:
         self._w.write_data(float(t), point_data=point_data,
                            cell_data={k: [np.asarray(v, dtype=float)] for k, v in
                                       cell_data.items()})
         self._w.h5_file.flush()
+        self._w.write_xml_atomic()
+        self.count += 1
 
     def close(self) -> None:
         if self._w is not None:

@@ -202,44 +202,114 @@ class Simulation:
                 "relative_error": err / inflow if inflow > 0 else 0.0,
                 "bound_injection": self.injector.nstrips * self.markers.area}
 
+    # ------------------------------------------------------------- checkpoint state
+    def state(self) -> dict:
+        """Everything the time loop needs to continue exactly (a checkpoint)."""
+        st = {"t": self.t, "steps": self.steps, "solves": self.solves, "dt_last": self.dt_last,
+              "dt_range": list(self.dt_range), "x": self.x.copy(),
+              "active_cells": np.asarray(self.active_cells).copy(),
+              "active_dofs": int(getattr(self, "active_dofs", 0)),
+              "last_flux_out": self._last_flux_out, "timings": dict(self.timings),
+              "bed": {k: v.copy() if isinstance(v, np.ndarray) else v
+                      for k, v in vars(self.bed).items() if k in _BED_STATE},
+              "stepper": _plain_state(self.stepper)}
+        if self.kind == "chute":
+            st.update(markers=self.markers.positions.copy(),
+                      injector_time=self.injector.time,
+                      injector_emitted=self.injector.emitted.copy(),
+                      outflow_volume=self.outflow_volume, escaped_volume=self.escaped_volume)
+        return st
+
+    def load_state(self, st: dict) -> None:
+        """Restore a :meth:`state` (same case, same discretisation)."""
+        if len(st["x"]) != self.disc.n_dofs:
+            raise SimulationError(f"checkpoint has {len(st['x'])} unknowns, the case "
+                                  f"{self.disc.n_dofs}: not the same mesh")
+        self.t, self.steps, self.solves = st["t"], st["steps"], st["solves"]
+        self.dt_last, self.dt_range = st["dt_last"], list(st["dt_range"])
+        self.x = st["x"].copy()
+        self.active_cells = st["active_cells"].copy()
+        self.active_dofs = st["active_dofs"]
+        self._last_flux_out = st["last_flux_out"]
+        self.timings = dict(st["timings"])
+        for k, v in st["bed"].items():
+            setattr(self.bed, k, v)
+        for k, v in st["stepper"].items():
+            setattr(self.stepper, k, v)
+        if self.kind == "chute":
+            self.markers.positions = st["markers"].copy()
+            self.injector.time = st["injector_time"]
+            self.injector.emitted = st["injector_emitted"].copy()
+            self.outflow_volume = st["outflow_volume"]
+            self.escaped_volume = st["escaped_volume"]
+
     # ---------------------------------------------------------------------- loop
-    def run(self, out_dir: str | Path | None = None, progress=None, force: bool = False) -> dict:
-        """Run to case.time.end; write outputs to ``out_dir`` (if given); return the summary."""
-        writer = RunWriter(self, out_dir, force) if out_dir is not None else None
+    def run(self, out_dir: str | Path | None = None, progress=None, force: bool = False,
+            resume: bool = False) -> dict:
+        """Run to case.time.end; write outputs to ``out_dir`` (if given); return the summary.
+
+        Outputs at t = k·output.every (steps are shortened to hit them) and at the end;
+        checkpoints (checkpoint.pkl, atomic) at every output time or every
+        output.checkpoint_every seconds.  ``resume=True`` continues from the checkpoint in
+        ``out_dir`` and gives the same outputs as an uninterrupted run.  Ctrl-C (SIGINT)
+        stops at the end of the current step, writes outputs and a checkpoint and raises
+        KeyboardInterrupt; a failure raises SimulationError after writing the outputs so far.
+        Either way summary.json says "interrupted" or "failed".
+        """
+        writer = RunWriter(self, out_dir, force, resume) if out_dir is not None else None
         wall0 = time.perf_counter()
         tcfg, every = self.case.time, self.case.output.every
         t_end = tcfg.end
-        next_out = 0.0
+        ck_every = self.case.output.checkpoint_every or every
         status, message = "running", ""
+        stop = _InterruptFlag()
+        loop = {"k_out": 0, "k_ck": 1}
         try:
-            if writer:
-                writer.record_step()
-                writer.output()
-            next_out = every
-            while self.t < t_end * (1 - 1e-12):
-                target = min(next_out, t_end)
-                dt = min(self.stable_dt(), target - self.t)
-                if dt < tcfg.dt_min and target - self.t > tcfg.dt_min:
-                    raise SimulationError(f"time step {dt:.3g} s below time.dt_min = "
-                                          f"{tcfg.dt_min:.3g} s at t = {self.t:.6g} s, step "
-                                          f"{self.steps + 1}")
-                try:
-                    self.advance(dt)
-                except LinearSolveError as exc:
-                    raise SimulationError(f"{exc} at t = {self.t + dt:.6g} s, step "
-                                          f"{self.steps + 1}") from None
+            if resume and writer:
+                loop = writer.restore()
+            else:
                 if writer:
                     writer.record_step()
-                if self.t >= target * (1 - 1e-12) - 1e-15:
-                    if target == next_out:
-                        next_out += every
+                    writer.output()
+                    loop["k_out"] = 1
+            with stop:
+                while self.t < t_end * (1 - 1e-12):
+                    next_out = loop["k_out"] * every
+                    target = min(next_out, t_end)
+                    dt = min(self.stable_dt(), target - self.t)
+                    if dt < tcfg.dt_min and target - self.t > tcfg.dt_min:
+                        raise SimulationError(f"time step {dt:.3g} s below time.dt_min = "
+                                              f"{tcfg.dt_min:.3g} s at t = {self.t:.6g} s, "
+                                              f"step {self.steps + 1}")
+                    try:
+                        self.advance(dt)
+                    except LinearSolveError as exc:
+                        raise SimulationError(f"{exc} at t = {self.t + dt:.6g} s, step "
+                                              f"{self.steps + 1}") from None
+                    self._check_courant(dt)
                     if writer:
+                        writer.record_step()
+                    at_target = self.t >= target * (1 - 1e-12) - 1e-15
+                    if at_target and target == next_out:
+                        loop["k_out"] += 1
+                    if writer and at_target:
                         writer.output()
-                if progress:
-                    progress.update(self.t, t_end, dt, self.steps)
+                    if writer and (self.t >= loop["k_ck"] * ck_every * (1 - 1e-12)
+                                   or stop.requested):
+                        while loop["k_ck"] * ck_every <= self.t * (1 + 1e-12):
+                            loop["k_ck"] += 1
+                        writer.checkpoint(loop)
+                    if progress:
+                        progress.update(self.t, t_end, dt, self.steps)
+                    if stop.requested:
+                        raise KeyboardInterrupt
             status = "finished"
         except KeyboardInterrupt:
-            status, message = "interrupted", f"interrupted at t = {self.t:.6g} s"
+            status, message = "interrupted", (f"interrupted at t = {self.t:.6g} s, step "
+                                              f"{self.steps}; resume with femchute run "
+                                              f"--resume {out_dir}")
+            if writer and stop.requested:       # a clean stop after a step: state consistent
+                writer.checkpoint(loop)
             raise
         except SimulationError as exc:
             status, message = "failed", str(exc)
@@ -251,6 +321,19 @@ class Simulation:
             if writer:
                 writer.close(summary)
         return summary
+
+    def _check_courant(self, dt: float) -> None:
+        """Stop when the new velocity would move markers more than one cell in a step of dt
+        (the CFL bound the step was chosen by has been broken: a blow-up)."""
+        if self.kind != "chute":
+            return
+        nu = self.disc.n_velocity
+        courant = dt * max(np.abs(self.x[0:nu:2]).max(initial=0.0) / self.disc.dx,
+                           np.abs(self.x[1:nu:2]).max(initial=0.0) / self.disc.dz)
+        if courant > 1.0:
+            raise SimulationError(f"Courant number {courant:.3g} > 1 after step {self.steps} "
+                                  f"at t = {self.t:.6g} s (velocity "
+                                  f"{np.abs(self.x[:nu]).max():.3g} m/s): the run blew up")
 
     def summary(self, status: str, message: str, wall: float) -> dict:
         case = self.case
@@ -273,22 +356,93 @@ class Simulation:
         return out
 
 
-class RunWriter:
-    """The run directory: case.toml, summary.json, the CSV tables, fields.xdmf/.h5."""
+#: bed-law attributes that carry state from step to step
+_BED_STATE = ("state", "tensile", "unconverged_steps")
 
-    def __init__(self, sim: Simulation, out_dir, force=False):
+
+def _plain_state(obj) -> dict:
+    """Array and number attributes of a stepper (e.g. a multistep history) for checkpoints."""
+    return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in vars(obj).items()
+            if isinstance(v, (np.ndarray, int, float, bool, type(None), list, tuple))}
+
+
+class _InterruptFlag:
+    """While active, the first SIGINT only sets ``requested`` (the loop stops after the step);
+    a second one interrupts at once.  Outside the main thread it does nothing."""
+
+    def __init__(self):
+        self.requested = False
+        self._old = None
+
+    def _handler(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __enter__(self):
+        import signal
+        import threading
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
+class RunWriter:
+    """The run directory: case.toml, summary.json, the CSV tables, fields.xdmf/.h5,
+    checkpoint.pkl and run.log."""
+
+    def __init__(self, sim: Simulation, out_dir, force=False, resume=False):
         self.sim = sim
-        self.dir = prepare_run_directory(out_dir, force=force)
+        if resume:
+            self.dir = Path(out_dir)
+            if not (self.dir / "checkpoint.pkl").is_file():
+                raise SimulationError(f"{self.dir} has no checkpoint.pkl to resume from")
+        else:
+            self.dir = prepare_run_directory(out_dir, force=force)
+            for stale in ("checkpoint.pkl", "run.log"):
+                (self.dir / stale).unlink(missing_ok=True)
         atomic_write(self.dir / "case.toml", case_to_toml(sim.case))
         self.profiles = Table(PROFILE_COLUMNS)
         self.stations = Table(STATION_COLUMNS)
         self.series = Table(TIMESERIES_COLUMNS)
         self.fields = None
+        self._previous_fields = self._read_fields() if resume else []
         if sim.case.output.fields:
             self.fields = FieldWriter(self.dir, sim.disc.vertices, sim.disc.quads)
         i_mid = min(int(0.5 * sim.grid.nx), sim.grid.nx - 1)
         self._mid = (i_mid, sim.grid.column_centres()[i_mid])
+        if not resume:
+            self.log("start", header=True)
 
+    # ------------------------------------------------------------------ run.log
+    def log(self, event: str, header: bool = False, **info) -> None:
+        import datetime
+        import platform
+        lines = []
+        stamp = datetime.datetime.now().isoformat(timespec="seconds")
+        if header:
+            import meshio
+            import scipy
+            import skfem
+            lines += [f"femchute {__version__} run log", f"python {platform.python_version()}"
+                      f" numpy {np.__version__} scipy {scipy.__version__} scikit-fem "
+                      f"{getattr(skfem, '__version__', '?')} meshio {meshio.__version__}",
+                      f"scheme {self.sim.disc.name}, time scheme {self.sim.stepper.name}, "
+                      f"linear solver {self.sim.solver}, bed law {self.sim.bed.name}",
+                      f"unknowns {self.sim.disc.n_dofs} ({self.sim.disc.ncells} cells)",
+                      "resolved case:", case_to_toml(self.sim.case).rstrip(), ""]
+        detail = " ".join(f"{k}={v}" for k, v in info.items())
+        lines.append(f"[{stamp}] {event} t={self.sim.t:.6g} s step={self.sim.steps} {detail}")
+        with open(self.dir / "run.log", "a") as fh:
+            fh.write("\n".join(lines) + "\n")
+
+    # -------------------------------------------------------------- diagnostics
     def record_step(self):
         sim = self.sim
         t0 = time.perf_counter()
@@ -313,9 +467,7 @@ class RunWriter:
         if len(st["x"]):
             self.stations.add(t=sim.t, **st)
         t1 = time.perf_counter()
-        self.profiles.write(self.dir / "profiles.csv")
-        self.stations.write(self.dir / "stations.csv")
-        self.series.write(self.dir / "timeseries.csv")
+        self._write_tables()
         if self.fields is not None:
             fluid = np.zeros(sim.disc.ncells)
             fluid[sim.active_cells] = 1.0
@@ -325,17 +477,70 @@ class RunWriter:
         sim.timings["diagnostics"] += t1 - t0
         sim.timings["output"] += time.perf_counter() - t1
 
-    def close(self, summary):
-        self.series.write(self.dir / "timeseries.csv")
+    def _write_tables(self):
         self.profiles.write(self.dir / "profiles.csv")
         self.stations.write(self.dir / "stations.csv")
+        self.series.write(self.dir / "timeseries.csv")
+
+    # ------------------------------------------------------------- checkpoints
+    def checkpoint(self, loop: dict) -> None:
+        """checkpoint.pkl (atomic): simulation state, loop counters and the tables so far."""
+        import pickle
+        blob = {"format": 1, "version": __version__, "loop": dict(loop),
+                "sim": self.sim.state(),
+                "tables": {"profiles": self.profiles.data, "stations": self.stations.data,
+                           "series": self.series.data},
+                "fields_written": self.fields.count if self.fields is not None else 0}
+        atomic_write(self.dir / "checkpoint.pkl", pickle.dumps(blob, protocol=4))
+
+    def restore(self) -> dict:
+        """Load checkpoint.pkl into the simulation and the tables; returns the loop counters."""
+        import pickle
+        try:
+            blob = pickle.loads((self.dir / "checkpoint.pkl").read_bytes())
+        except Exception as exc:
+            raise SimulationError(f"cannot read {self.dir / 'checkpoint.pkl'}: {exc}") from None
+        self.sim.load_state(blob["sim"])
+        for name, table in (("profiles", self.profiles), ("stations", self.stations),
+                            ("series", self.series)):
+            data = blob["tables"][name]
+            if len(data):
+                table._blocks = [np.array(data)]
+        if self.fields is not None:
+            for t, point_data, cell_data in self._previous_fields[:blob["fields_written"]]:
+                self.fields.write(t, point_data, cell_data)
+        self._write_tables()
+        self.log("resume from checkpoint")
+        return dict(blob["loop"])
+
+    def _read_fields(self):
+        path = self.dir / "fields.xdmf"
+        if not path.is_file():
+            return []
+        import meshio
+        out = []
+        with meshio.xdmf.TimeSeriesReader(str(path)) as reader:
+            reader.read_points_cells()
+            for k in range(reader.num_steps):
+                t, pd, cd = reader.read_data(k)
+                out.append((t, {a: np.array(b) for a, b in pd.items()},
+                            {a: np.array(b[0]) for a, b in cd.items()}))
+        return out
+
+    def close(self, summary):
+        self._write_tables()
         if self.fields is not None:
             self.fields.close()
         write_json(self.dir / "summary.json", summary)
+        self.log(summary["status"], wall_s=f"{summary['wall_time_s']:.2f}",
+                 timings=" ".join(f"{k}:{v:.2f}" for k, v in summary["timings_s"].items()),
+                 message=repr(summary["message"]) if summary["message"] else "")
 
 
-def run_case(case: Case, out_dir, quiet: bool = True, force: bool = False) -> dict:
+def run_case(case: Case, out_dir, quiet: bool = True, force: bool = False,
+             resume: bool = False) -> dict:
     """Build and run a case, writing the run directory; returns the summary."""
     from .progress import Progress
     sim = build(case)
-    return sim.run(out_dir, progress=None if quiet else Progress(case), force=force)
+    return sim.run(out_dir, progress=None if quiet else Progress(case), force=force,
+                   resume=resume)

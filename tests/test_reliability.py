@@ -1,0 +1,135 @@
+"""Reliability (issue 8): resume gives identical outputs, Ctrl-C stops cleanly, blow-ups stop
+with a message and keep the outputs so far, outputs are written atomically, runs are
+deterministic, run.log records the run."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from femchute.cases import load_case
+from femchute.cli import main
+from femchute.io import atomic_write
+from femchute.simulation import SimulationError, build
+
+ROOT = Path(__file__).resolve().parents[1]
+COARSE = ROOT / "cases" / "paper" / "coulomb-d25-coarse.toml"
+TABLES = ("profiles.csv", "stations.csv", "timeseries.csv")
+
+
+def _run(out, *extra):
+    return main(["run", str(COARSE), "--out", str(out), "--quiet", *extra])
+
+
+def test_resume_gives_the_outputs_of_an_uninterrupted_run(tmp_path):
+    assert _run(tmp_path / "full", "--set", "time.end=0.2") == 0
+    assert _run(tmp_path / "part", "--set", "time.end=0.1") == 0
+    assert main(["run", "--resume", str(tmp_path / "part"), "--set", "time.end=0.2",
+                 "--quiet"]) == 0
+    for name in TABLES:
+        assert (tmp_path / "full" / name).read_bytes() == (tmp_path / "part" / name).read_bytes()
+    import meshio
+    with meshio.xdmf.TimeSeriesReader(str(tmp_path / "full" / "fields.xdmf")) as a, \
+            meshio.xdmf.TimeSeriesReader(str(tmp_path / "part" / "fields.xdmf")) as b:
+        a.read_points_cells(), b.read_points_cells()
+        assert a.num_steps == b.num_steps
+        ta, pa, _ = a.read_data(a.num_steps - 1)
+        tb, pb, _ = b.read_data(b.num_steps - 1)
+        assert ta == tb and np.array_equal(pa["u"], pb["u"])
+
+
+def test_resume_refuses_overrides_that_change_the_run(tmp_path, capsys):
+    assert _run(tmp_path / "r", "--set", "time.end=0.01") == 0
+    assert main(["run", "--resume", str(tmp_path / "r"), "--set", "mesh.nx=10"]) == 2
+    assert "only time.end and output.* may change" in capsys.readouterr().err
+
+
+def test_ctrl_c_stops_at_the_end_of_a_step_and_can_resume(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "femchute.cli", "run", str(COARSE),
+                             "--out", str(out), "--quiet"], stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (out / "checkpoint.pkl").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert 0 < summary["t_end"] < 0.70241
+    assert "Traceback" not in err
+    # the interrupted run continues to the end and equals an uninterrupted one
+    assert main(["run", "--resume", str(out), "--quiet"]) == 0
+    assert _run(tmp_path / "ref") == 0
+    for name in TABLES:
+        assert (out / name).read_bytes() == (tmp_path / "ref" / name).read_bytes(), name
+
+
+def test_time_step_below_the_floor_fails_with_a_message_and_keeps_outputs(tmp_path, capsys):
+    """cfl = 0.05 on dx = 0.02 m asks for Δt < 0.05·0.02/u, below dt_min = 9e-4 s as soon
+    as u > 1.11 m/s: a controlled failure."""
+    out = tmp_path / "run"
+    code = _run(out, "--set", "time.cfl=0.05", "--set", "time.dt_min=0.0009")
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "below time.dt_min" in err and "at t = " in err and "step" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "below time.dt_min" in summary["message"]
+    with open(out / "profiles.csv") as fh:
+        assert len(fh.readlines()) > 1
+    assert (out / "fields.xdmf").is_file()
+
+
+def test_non_finite_solution_stops_the_run(tmp_path, monkeypatch):
+    sim = build(load_case(COARSE))
+    real_step = sim.stepper.step
+    calls = {"n": 0}
+
+    def poisoned(*args, **kw):
+        x, info = real_step(*args, **kw)
+        calls["n"] += 1
+        if calls["n"] == 5:
+            calls["step"] = sim.steps + 1
+            x = x.copy()
+            x[3] = np.nan
+        return x, info
+    monkeypatch.setattr(sim.stepper, "step", poisoned)
+    with pytest.raises(SimulationError, match="non-finite solution at t = .* s, step") as err:
+        sim.run(tmp_path / "run")
+    assert f"step {calls['step']}" in str(err.value)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["steps"] == calls["step"] - 1
+
+
+def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path, monkeypatch):
+    path = tmp_path / "a.csv"
+    atomic_write(path, "old\n")
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(OSError):
+        atomic_write(path, "new\n")
+    assert path.read_text() == "old\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.csv"]
+
+
+def test_runs_are_deterministic_and_leave_no_temporary_files(tmp_path):
+    for name in ("a", "b"):
+        assert _run(tmp_path / name, "--set", "time.end=0.1") == 0
+    for name in TABLES:
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert not [p for p in (tmp_path / "a").iterdir() if p.name.endswith(".tmp")]
+
+
+def test_run_log_records_case_versions_solver_and_timings(tmp_path):
+    assert _run(tmp_path / "r", "--set", "time.end=0.02") == 0
+    log = (tmp_path / "r" / "run.log").read_text()
+    for text in ("femchute", "scikit-fem", "linear solver", "[case]", "finished",
+                 "timings=assembly:"):
+        assert text in log, text
