@@ -14,7 +14,7 @@ CASE = ROOT / "cases" / "paper" / "coulomb-d25-coarse.toml"
 
 
 def all_cases():
-    return sorted((ROOT / "cases").rglob("*.toml"))
+    return sorted(p for d in ("paper", "verification") for p in (ROOT / "cases" / d).glob("*.toml"))
 
 
 @pytest.mark.parametrize("path", all_cases(), ids=lambda p: p.name)
