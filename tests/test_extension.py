@@ -47,6 +47,6 @@ def test_extension_reaches_the_new_cells_a_front_can_enter_in_one_step():
     ring = np.array([i * disc.nz + j for i in range(5) for j in range(3)])  # block + 1 ring
     assert valued[disc.velocity_dofs_of_cells(ring)].all()
     straight = np.array([i * disc.nz + j for i in range(7) for j in range(2)])  # 3 cells in x
-    assert valued[disc.velocity_dofs_of_cells(ring)].all()
+    assert valued[disc.velocity_dofs_of_cells(straight)].all()
     far = disc.velocity_dofs_of_cells([9 * disc.nz + 4])
     assert not valued[far].any()
