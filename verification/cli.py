@@ -37,6 +37,6 @@ def main(argv=None) -> int:
     if args.command == "fd":
         from .runner import run_fd
         summary = run_fd(case, args.out, quiet=args.quiet, force=True)
-        return 0 if summary["status"] == "ok" else 1
+        return 0 if summary["status"] == "finished" else 1
     from .compare import compare
     return compare(case, args.out, refine=args.refine, quiet=args.quiet)

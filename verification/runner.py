@@ -105,7 +105,7 @@ def run_fd(case, out_dir=None, quiet=False, force=True, initial_profile=None) ->
             fw.write(s.t, _vertex_fields(s), {"fluid": s.flags.fluid[1:-1, 1:-1].ravel()})
         return volume, mass_error
 
-    status, message = "ok", ""
+    status, message = "finished", ""
     volume, mass_error = write()
     try:
         for t_next in out_times[1:]:
