@@ -1,0 +1,701 @@
+"""The seed paper's figures from run directories: ``femchute plot RUN_DIR [RUN_DIR ...]``.
+
+Every figure is in the paper's scalings (29): x̂ = x/L, ẑ = z/H, ĥ = h/H, t̂ = t/T, û = u/U,
+p̂ = p/(g H) for the kinematic pressure (= p/(ρ g H) dimensional), γ̄ H/U, with T = sqrt(L/g),
+U = sqrt(g L) and H = 0.15 m (the paper's inflow height).  Functions take run directories (or
+:class:`Run` objects) and an output PNG path; figures that compare bed laws overlay the runs
+(legend: the bed law, e.g. "Coulomb δ = 25°"), field figures get one panel per run.
+
+    fig5   depth and ū at x̂ = 0.5 against t̂              (timeseries.csv h_mid, u_mean_mid)
+    fig6   velocity vectors over the depth, depth shaded  (fields.xdmf, profiles.csv)
+    fig7   u_surf and u_b along x                          (profiles.csv)
+    fig8   ū along x;  fig9  h along x;  fig13  γ̄ along x (profiles.csv)
+    fig11  pressure field;  fig12  dynamic pressure p − g cos ζ (h − z)   (fields.xdmf)
+    fig14  u through the depth at the stations;  fig15  ∂z u (differenced)  (stations.csv)
+    fig16  generalised Froude number field, eq. (30), with the Fr = 1 contour  (fields.xdmf)
+    snapshots  Figs. 20–22: the flow from release at several times          (fields.xdmf)
+    fig10, parameter_study   the parameter studies from sweep.csv tables (femchute.sweep)
+
+Times: ``time`` is t̂ = t/T; the default is each run's last output (the paper's t̂ = 2.5 for
+no-slip and 2.2 for the others when the runs end there).
+"""
+from __future__ import annotations
+
+import functools
+import json
+import math
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+#: the paper's depth scale H (inflow height of Sec. 4.1), m
+H_REF = 0.15
+
+_LAW_COLOURS = {"no-slip": "tab:red", "free-slip": "tab:blue"}
+_COULOMB_COLOURS = ["tab:green", "tab:olive", "darkgreen", "tab:cyan", "tab:purple",
+                    "tab:brown"]
+
+
+def _mpl():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+class Run:
+    """One run directory: its case, summary, tables and fields, and the paper's scales."""
+
+    def __init__(self, path):
+        self.dir = Path(path)
+        if not (self.dir / "case.toml").exists():
+            raise FileNotFoundError(f"{self.dir}: not a run directory (no case.toml)")
+        self.case = tomllib.loads((self.dir / "case.toml").read_text())
+        try:
+            self.summary = json.loads((self.dir / "summary.json").read_text())
+        except (OSError, ValueError):
+            self.summary = {}
+        geo = self.case["geometry"]
+        self.L = float(geo["length"])
+        self.g = float(geo.get("gravity", 9.81))
+        self.zeta = math.radians(float(geo["inclination_deg"]))
+        self.H = H_REF
+        self.U = math.sqrt(self.g * self.L)
+        self.T = math.sqrt(self.L / self.g)
+        self.P = self.g * self.H            # kinematic pressure scale
+        self.name = self.case["case"]["name"]
+        basal = self.case["basal"]
+        self.law = basal["law"]
+        self.delta = basal.get("friction_angle_deg")
+
+    @property
+    def label(self) -> str:
+        if self.law == "coulomb":
+            return f"Coulomb δ = {self.delta:g}°"
+        return self.law
+
+    def __repr__(self):
+        return f"Run({str(self.dir)!r})"
+
+    # ---------------------------------------------------------------------- tables
+    @functools.cached_property
+    def profiles(self):
+        from .io import read_csv
+        return read_csv(self.dir / "profiles.csv")
+
+    @functools.cached_property
+    def stations(self):
+        from .io import read_csv
+        return read_csv(self.dir / "stations.csv")
+
+    @functools.cached_property
+    def timeseries(self):
+        from .io import read_csv
+        return read_csv(self.dir / "timeseries.csv")
+
+    def _pick(self, times, time_hat):
+        times = np.unique(times)
+        if len(times) == 0:
+            raise ValueError(f"{self.dir}: no output times")
+        if time_hat is None:
+            return times[-1]
+        return times[np.argmin(np.abs(times - time_hat * self.T))]
+
+    def profile(self, time_hat=None) -> dict:
+        """profiles.csv rows at the output time nearest t̂ (default the last)."""
+        p = self.profiles
+        t = self._pick(p["t"], time_hat)
+        sel = p["t"] == t
+        return {k: v[sel] for k, v in p.items()}
+
+    def station_rows(self, time_hat=None) -> dict:
+        s = self.stations
+        if len(s["t"]) == 0:
+            return s
+        t = self._pick(s["t"], time_hat)
+        sel = s["t"] == t
+        return {k: v[sel] for k, v in s.items()}
+
+    # ---------------------------------------------------------------------- fields
+    @property
+    def has_fields(self) -> bool:
+        return (self.dir / "fields.xdmf").exists() and (self.dir / "fields.h5").exists()
+
+    @functools.cached_property
+    def _fields(self):
+        """(structured grid info, list of (t, point_data, fluid)) of fields.xdmf."""
+        import meshio
+        with meshio.xdmf.TimeSeriesReader(str(self.dir / "fields.xdmf")) as r:
+            pts, cells = r.read_points_cells()
+            steps = []
+            for k in range(r.num_steps):
+                t, pd, cd = r.read_data(k)
+                steps.append((float(t), {n: np.asarray(v) for n, v in pd.items()},
+                              np.asarray(cd["fluid"][0])))
+        xs = np.unique(np.round(pts[:, 0], 12))
+        zs = np.unique(np.round(pts[:, 1], 12))
+        ix = np.searchsorted(xs, np.round(pts[:, 0], 12))
+        iz = np.searchsorted(zs, np.round(pts[:, 1], 12))
+        quads = cells[0].data
+        ci = ix[quads].min(axis=1)
+        cj = iz[quads].min(axis=1)
+        return (xs, zs, ix, iz, ci, cj), steps
+
+    @property
+    def field_times(self) -> np.ndarray:
+        return np.array([s[0] for s in self._fields[1]])
+
+    def field(self, time_hat=None):
+        """Fields at the output time nearest t̂ on the vertex grid: ``(t, X, Z, F, fluid)`` with
+        X, Z of shape (nx+1, nz+1), F a dict of such arrays (u, w, p, nu_eff) and ``fluid``
+        the (nx, nz) cell mask."""
+        (xs, zs, ix, iz, ci, cj), steps = self._fields
+        times = self.field_times
+        k = len(times) - 1 if time_hat is None else int(np.argmin(np.abs(times - time_hat
+                                                                          * self.T)))
+        t, pd, fl = steps[k]
+        X, Z = np.meshgrid(xs, zs, indexing="ij")
+        F = {}
+        for n, v in pd.items():
+            a = np.full(X.shape, np.nan)
+            a[ix, iz] = v
+            F[n] = a
+        fluid = np.zeros((len(xs) - 1, len(zs) - 1), bool)
+        fluid[ci, cj] = fl > 0.5
+        return t, X, Z, F, fluid
+
+
+def _runs(runs) -> list[Run]:
+    if isinstance(runs, (str, Path, Run)):
+        runs = [runs]
+    return [r if isinstance(r, Run) else Run(r) for r in runs]
+
+
+def _styles(runs: list[Run]):
+    """A (colour, linestyle) per run: no-slip red solid, free-slip blue dashed, Coulomb green
+    shades dotted (as in the paper)."""
+    out, k = [], 0
+    for r in runs:
+        if r.law == "coulomb":
+            out.append((_COULOMB_COLOURS[k % len(_COULOMB_COLOURS)], ":"))
+            k += 1
+        else:
+            out.append((_LAW_COLOURS.get(r.law, "k"), "-" if r.law == "no-slip" else "--"))
+    # distinguish repeated labels (same law, different cases) by the case name
+    labels = [r.label for r in runs]
+    names = [r.label if labels.count(r.label) == 1 else f"{r.label} ({r.name})" for r in runs]
+    return list(zip(out, names))
+
+
+def _save(fig, out) -> Path:
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130, bbox_inches="tight")
+    _mpl().close(fig)
+    return out
+
+
+def _time_note(runs, time_hat):
+    ts = sorted({round(float(r.profile(time_hat)["t"][0]) / r.T, 2) for r in runs})
+    return "t̂ = " + ", ".join(f"{t:g}" for t in ts)
+
+
+# ------------------------------------------------------------------- along-channel lines
+def fig5(runs, out) -> Path:
+    """Fig. 5: depth h/H (a) and mean velocity ū/U (b) at x̂ = 0.5 against t̂."""
+    plt = _mpl()
+    runs = _runs(runs)
+    fig, (a, b) = plt.subplots(2, 1, figsize=(6.4, 6.0), sharex=True)
+    for r, ((c, ls), lab) in zip(runs, _styles(runs)):
+        ts = r.timeseries
+        a.plot(ts["t"] / r.T, ts["h_mid"] / r.H, color=c, ls=ls, lw=1.0, label=lab)
+        b.plot(ts["t"] / r.T, ts["u_mean_mid"] / r.U, color=c, ls=ls, lw=1.0, label=lab)
+    a.set_ylabel("depth h/H at x/L = 0.5")
+    b.set_ylabel("mean velocity ū/U at x/L = 0.5")
+    b.set_xlabel("time t̂ = t/T,  T = √(L/g)")
+    a.set_title("(a) depth at x̂ = 0.5", fontsize=10, loc="left")
+    b.set_title("(b) mean velocity at x̂ = 0.5", fontsize=10, loc="left")
+    a.legend(fontsize=8)
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+    return _save(fig, out)
+
+
+def _along(runs, out, columns, ylabel, title, time_hat=None, scale=None, ref=None):
+    plt = _mpl()
+    runs = _runs(runs)
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for r, ((c, ls), lab) in zip(runs, _styles(runs)):
+        p = r.profile(time_hat)
+        s = scale(r)
+        for j, (col, sub) in enumerate(columns):
+            lsj = ls if j == 0 else {"-": "-.", ":": "--", "--": "-."}.get(ls, "-.")
+            ax.plot(p["x"] / r.L, p[col] * s, color=c, ls=lsj, lw=1.3 if j == 0 else 1.0,
+                    label=f"{lab}{sub}")
+    if ref is not None:
+        ax.axhline(ref, color="0.6", lw=0.6)
+    ax.set_xlabel("channel position x̂ = x/L")
+    ax.set_ylabel(ylabel)
+    ax.set_title(f"{title} ({_time_note(runs, time_hat)})", fontsize=10)
+    ax.set_xlim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, out)
+
+
+def fig7(runs, out, time_hat=None) -> Path:
+    """Fig. 7: surface and bed velocities u_surf/U, u_b/U along the channel."""
+    return _along(runs, out, [("u_base", ": u_b"), ("u_surf", ": u_surf")],
+                  "velocity u_surf/U, u_b/U,  U = √(gL)", "Surface and bed velocities",
+                  time_hat, scale=lambda r: 1 / r.U)
+
+
+def fig8(runs, out, time_hat=None) -> Path:
+    """Fig. 8: depth-mean velocity ū/U along the channel."""
+    return _along(runs, out, [("u_mean", "")], "mean velocity ū/U,  U = √(gL)",
+                  "Mean velocity", time_hat, scale=lambda r: 1 / r.U)
+
+
+def fig9(runs, out, time_hat=None) -> Path:
+    """Fig. 9: flow depth h/H along the channel."""
+    return _along(runs, out, [("h", "")], "flow depth h/H,  H = 0.15 m", "Flow depth",
+                  time_hat, scale=lambda r: 1 / r.H)
+
+
+def fig13(runs, out, time_hat=None) -> Path:
+    """Fig. 13: mean shear rate γ̄ H/U = (u_surf − u_b)/h · H/U along the channel."""
+    return _along(runs, out, [("gamma_mean", "")],
+                  "mean shear rate γ̄ H/U,  γ̄ = (u_surf − u_b)/h", "Mean shear rate",
+                  time_hat, scale=lambda r: r.H / r.U, ref=0.0)
+
+
+# ---------------------------------------------------------------------- field figures
+def _panels(n, plt, height=2.2):
+    fig, axes = plt.subplots(n, 1, figsize=(7.5, height * n + 0.4), squeeze=False,
+                             sharex=True)
+    return fig, axes[:, 0]
+
+
+def _depth_at(r, t, x):
+    p = r.profile(t / r.T)
+    return np.interp(x, p["x"], np.nan_to_num(p["h"]))
+
+
+def _cell_mean(a):
+    return 0.25 * (a[:-1, :-1] + a[1:, :-1] + a[:-1, 1:] + a[1:, 1:])
+
+
+def _field_panel(ax, r, X, Z, C, fluid, t, cmap, label, fig, vmin=None, vmax=None,
+                 contour=None):
+    C = np.ma.masked_where(~fluid | ~np.isfinite(C), C)
+    m = ax.pcolormesh(X / r.L, Z / r.H, C, cmap=cmap, vmin=vmin, vmax=vmax, shading="flat")
+    xc = 0.5 * (X[1:, 0] + X[:-1, 0])
+    ax.plot(xc / r.L, _depth_at(r, t, xc) / r.H, color="k", lw=0.7)
+    if contour is not None:
+        Xc, Zc = _cell_mean(X), _cell_mean(Z)
+        if np.ma.count(C) and C.min() < contour < C.max():
+            cs = ax.contour(Xc / r.L, Zc / r.H, C, levels=[contour], colors="w",
+                            linewidths=1.2)
+            ax.clabel(cs, fmt=f"Fr = {contour:g}", fontsize=7)
+    fig.colorbar(m, ax=ax, label=label, pad=0.01)
+    ax.set_ylabel("ẑ = z/H")
+    ax.set_title(f"{r.label}, t̂ = {t / r.T:.2f}", fontsize=9, loc="left")
+    top = np.nanmax(np.where(fluid, Z[1:, 1:], 0)) / r.H if fluid.any() else 1.0
+    ax.set_ylim(0, max(1.05, 1.1 * top))
+
+
+def _robust_range(c, fluid, q=1.0):
+    """The q-th and (100 − q)-th percentiles of the fluid cells' values (so that the
+    inlet-corner pressure singularity does not set the colour scale)."""
+    v = c[fluid & np.isfinite(c)]
+    if v.size == 0:
+        return -1.0, 1.0
+    lo, hi = np.percentile(v, [q, 100 - q])
+    return (float(lo), float(hi)) if hi > lo else (float(lo) - 1e-9, float(hi) + 1e-9)
+
+
+def _need_fields(runs, what):
+    ok = [r for r in runs if r.has_fields]
+    if not ok:
+        raise FileNotFoundError(f"{what} needs fields.xdmf/.h5 (output.fields = true)")
+    return ok
+
+
+def fig6(runs, out, time_hat=None, columns=20) -> Path:
+    """Fig. 6: velocity vectors (u/U, w/U) over the depth at channel positions, the flow
+    depth h/H shaded grey; one panel per run."""
+    plt = _mpl()
+    runs = _need_fields(_runs(runs), "fig6")
+    fig, axes = _panels(len(runs), plt)
+    for ax, r in zip(axes, runs):
+        t, X, Z, F, fluid = r.field(time_hat)
+        xc = X[:, 0]
+        h = _depth_at(r, t, xc)
+        ax.fill_between(xc / r.L, 0, h / r.H, color="0.8", lw=0)
+        nx = X.shape[0] - 1
+        step = max(1, nx // columns)
+        wet_v = np.zeros(X.shape, bool)
+        wet_v[:-1, :-1] |= fluid
+        wet_v[1:, :-1] |= fluid
+        wet_v[:-1, 1:] |= fluid
+        wet_v[1:, 1:] |= fluid
+        sel = wet_v & (Z <= h[:, None] + 1e-12)
+        sel[np.arange(X.shape[0]) % step != step // 2, :] = False
+        ax.quiver(X[sel] / r.L, Z[sel] / r.H, F["u"][sel] / r.U, F["w"][sel] / r.U,
+                  angles="uv", scale_units="inches", scale=2.5, width=0.002, color="k")
+        ax.set_ylabel("ẑ = z/H")
+        ax.set_ylim(0, 1.2)
+        ax.set_title(f"{r.label}, t̂ = {t / r.T:.2f}: velocity (u, w)/U, depth h/H grey",
+                     fontsize=9, loc="left")
+    axes[-1].set_xlabel("channel position x̂ = x/L")
+    axes[-1].set_xlim(0, 1)
+    return _save(fig, out)
+
+
+def fig11(runs, out, time_hat=None) -> Path:
+    """Fig. 11: pressure field p/(g H) (= p/P with P = ρ g H), fluid cells only."""
+    plt = _mpl()
+    runs = _need_fields(_runs(runs), "fig11")
+    fig, axes = _panels(len(runs), plt)
+    for ax, r in zip(axes, runs):
+        t, X, Z, F, fluid = r.field(time_hat)
+        pc = _cell_mean(F["p"]) / r.P
+        lo, hi = _robust_range(pc, fluid)
+        _field_panel(ax, r, X, Z, pc, fluid, t, "viridis", "pressure p/P,  P = ρgH", fig,
+                     vmin=lo, vmax=hi)
+    axes[-1].set_xlabel("channel position x̂ = x/L")
+    axes[-1].set_xlim(0, 1)
+    return _save(fig, out)
+
+
+def dynamic_pressure(r: Run, t, X, Z, F):
+    """p_D = p − g cos ζ (h − z) on the vertex grid (kinematic), h from profiles.csv."""
+    h = _depth_at(r, t, X[:, 0])
+    return F["p"] - r.g * math.cos(r.zeta) * (h[:, None] - Z)
+
+
+def fig12(runs, out, time_hat=None) -> Path:
+    """Fig. 12: dynamic pressure p_D/P = (p − g cos ζ (h − z))/(g H), fluid cells only."""
+    plt = _mpl()
+    runs = _need_fields(_runs(runs), "fig12")
+    fig, axes = _panels(len(runs), plt)
+    for ax, r in zip(axes, runs):
+        t, X, Z, F, fluid = r.field(time_hat)
+        pd = _cell_mean(dynamic_pressure(r, t, X, Z, F)) / r.P
+        lim = max(np.abs(_robust_range(pd, fluid)))
+        _field_panel(ax, r, X, Z, pd, fluid, t, "RdBu_r",
+                     "dynamic pressure p_D/P,  p_D = p − ρg cos ζ (h − z)", fig,
+                     vmin=-lim, vmax=lim)
+    axes[-1].set_xlabel("channel position x̂ = x/L")
+    axes[-1].set_xlim(0, 1)
+    return _save(fig, out)
+
+
+def froude_field(r: Run, X, Z, F):
+    """Generalised Froude number, eq. (30), on the vertex grid."""
+    den = r.g * ((r.L - X) * math.sin(r.zeta) + Z * math.cos(r.zeta)) + F["p"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.sqrt((F["u"] ** 2 + F["w"] ** 2) / den)
+
+
+def froude_unity(run, time_hat=None) -> dict:
+    """Where the generalised Froude number first reaches 1 along the channel (x̂), at the bed,
+    at the free surface and for the depth average of the fluid vertices of a column."""
+    r = run if isinstance(run, Run) else Run(run)
+    t, X, Z, F, fluid = r.field(time_hat)
+    fr = froude_field(r, X, Z, F)
+    h = _depth_at(r, t, X[:, 0])
+    xs = X[:, 0] / r.L
+    bed = fr[:, 0]
+    # surface: the vertex nearest below h in each column
+    j = np.clip(np.searchsorted(Z[0], h) - 1, 0, Z.shape[1] - 1)
+    surf = fr[np.arange(len(xs)), j]
+    inside = (Z <= h[:, None] + 1e-12) & (h[:, None] > 0)
+    mean = np.where(inside.any(axis=1),
+                    np.nansum(np.where(inside, fr, 0), axis=1) / np.maximum(inside.sum(1), 1),
+                    np.nan)
+
+    def first(f):
+        ok = np.nonzero((f >= 1) & (h > 0))[0]
+        ok = ok[xs[ok] > 0]
+        return float(xs[ok[0]]) if len(ok) else math.nan
+    return {"t_hat": t / r.T, "bed": first(bed), "surface": first(surf),
+            "depth_mean": first(mean)}
+
+
+def fig16(runs, out, time_hat=None) -> Path:
+    """Fig. 16: generalised Froude number (eq. 30) over the flow, with the Fr = 1 contour:
+    Fr = |u| / sqrt(g[(L − x) sin ζ + z cos ζ] + p/ρ) (colour scale clipped at 2.5)."""
+    plt = _mpl()
+    runs = _need_fields(_runs(runs), "fig16")
+    fig, axes = _panels(len(runs), plt)
+    for ax, r in zip(axes, runs):
+        t, X, Z, F, fluid = r.field(time_hat)
+        fr = _cell_mean(froude_field(r, X, Z, F))
+        _field_panel(ax, r, X, Z, fr, fluid, t, "plasma", "generalised Froude number Fr",
+                     fig, vmin=0, vmax=2.5, contour=1.0)
+    axes[-1].set_xlabel("channel position x̂ = x/L")
+    axes[-1].set_xlim(0, 1)
+    return _save(fig, out)
+
+
+# ------------------------------------------------------------------- through the depth
+def _station_panels(runs, out, quantity, xlabel, time_hat):
+    plt = _mpl()
+    runs = _runs(runs)
+    fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 4.2), squeeze=False,
+                             sharey=True)
+    for ax, r in zip(axes[0], runs):
+        s = r.station_rows(time_hat)
+        if len(s["t"]) == 0:
+            ax.text(0.5, 0.5, "no station data", transform=ax.transAxes, ha="center")
+            continue
+        xs = np.unique(s["x"])
+        cmap = plt.get_cmap("viridis")
+        for k, x0 in enumerate(xs):
+            sel = s["x"] == x0
+            z, u = s["z"][sel], s["u"][sel]
+            o = np.argsort(z)
+            z, u = z[o], u[o]
+            if quantity == "u":
+                v = u / r.U
+            else:
+                v = np.gradient(u, z) * r.H / r.U if len(z) > 1 else np.full_like(z, np.nan)
+            ax.plot(v, z / r.H, color=cmap(k / max(1, len(xs) - 1)), lw=1.3,
+                    label=f"x̂ = {x0 / r.L:g}")
+        ax.set_xlabel(xlabel)
+        ax.set_title(f"{r.label}, t̂ = {s['t'][0] / r.T:.2f}", fontsize=9, loc="left")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0][0].set_ylabel("ẑ = z/H")
+    return _save(fig, out)
+
+
+def fig14(runs, out, time_hat=None) -> Path:
+    """Fig. 14: u/U through the depth at the stations (one panel per run)."""
+    return _station_panels(runs, out, "u", "velocity u/U,  U = √(gL)", time_hat)
+
+
+def fig15(runs, out, time_hat=None) -> Path:
+    """Fig. 15: shear rate ∂z u · H/U through the depth at the stations, by central
+    differences of the station data (one-sided at the bed and the surface)."""
+    return _station_panels(runs, out, "dudz", "shear rate (∂u/∂z) H/U", time_hat)
+
+
+# -------------------------------------------------------------------------- Figs. 20–22
+SNAPSHOT_TIMES = (0.3, 0.6, 0.9, 1.2, 1.5, 1.8)
+
+
+def snapshot_figure_number(run) -> int:
+    """The paper's figure for a bed law: 20 no-slip, 21 free-slip, 22 Coulomb."""
+    return {"no-slip": 20, "free-slip": 21}.get(run.law, 22)
+
+
+def snapshots(run, out, times=SNAPSHOT_TIMES, columns=25) -> Path:
+    """Figs. 20–22: the flow from release at several t̂: speed |u|/U of the fluid cells and
+    velocity vectors (one run)."""
+    plt = _mpl()
+    r = _runs(run)[0]
+    _need_fields([r], "snapshots")
+    n = len(times)
+    ncol = 2 if n > 1 else 1
+    nrow = math.ceil(n / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(6.0 * ncol, 2.1 * nrow + 0.6),
+                             squeeze=False, sharex=True, sharey=True)
+    vmax = max(float(np.nanmax(np.hypot(s[1]["u"], s[1]["w"]))) for s in r._fields[1]) / r.U
+    m = None
+    for k, ax in enumerate(axes.ravel()):
+        if k >= n:
+            ax.set_visible(False)
+            continue
+        t, X, Z, F, fluid = r.field(times[k])
+        sp = _cell_mean(np.hypot(F["u"], F["w"])) / r.U
+        m = ax.pcolormesh(X / r.L, Z / r.H, np.ma.masked_where(~fluid, sp), cmap="viridis",
+                          vmin=0, vmax=vmax, shading="flat")
+        step = max(1, (X.shape[0] - 1) // columns)
+        Xc, Zc = _cell_mean(X), _cell_mean(Z)
+        sel = fluid.copy()
+        sel[np.arange(fluid.shape[0]) % step != step // 2, :] = False
+        sel[:, 1::2] = False
+        Uc, Wc = _cell_mean(F["u"]) / r.U, _cell_mean(F["w"]) / r.U
+        ax.quiver(Xc[sel] / r.L, Zc[sel] / r.H, Uc[sel], Wc[sel], angles="uv",
+                  scale_units="inches", scale=3.0, width=0.002, color="w")
+        ax.set_title(f"({'abcdefghij'[k]}) t̂ = {t / r.T:.2f}", fontsize=9, loc="left")
+        ax.set_ylim(0, 1.4)
+        ax.set_xlim(0, 1)
+    for ax in axes[-1]:
+        ax.set_xlabel("x̂ = x/L")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("ẑ = z/H")
+    fig.suptitle(f"Fig. {snapshot_figure_number(r)}: flow from release, {r.label}", fontsize=10)
+    if m is not None:
+        fig.colorbar(m, ax=axes.ravel().tolist(), label="speed |u|/U,  U = √(gL)", pad=0.01)
+    return _save(fig, out)
+
+
+# ------------------------------------------------------------------- parameter studies
+def _param_axis(parameter: str, row: dict, U: float, H: float):
+    v = float(row[parameter])
+    key = parameter.split(".")[-1]
+    if key == "friction_angle_deg":
+        return math.tan(math.radians(v)), "friction coefficient tan δ"
+    if key == "viscosity":
+        return v / (U * H), "viscosity ν/(UH)"
+    if key == "mean_velocity":
+        return v / U, "mean inflow velocity ū_in/U"
+    if key == "inclination_deg":
+        return v, "inclination ζ (°)"
+    if key == "height" and parameter.startswith("inflow"):
+        return v / H, "inflow height h_in/H"
+    return v, parameter
+
+
+def _study_points(rows, parameter, column, U, H):
+    pts = []
+    label = parameter
+    for row in rows:
+        if row.get("status") != "finished":
+            continue
+        x, label = _param_axis(parameter, row, U, H)
+        y = float(row[column])
+        if math.isfinite(y):
+            pts.append((x, y))
+    pts.sort()
+    return np.array(pts).reshape(-1, 2), label
+
+
+def parameter_study(tables: dict, parameter: str, out, title=None, L=1.0, g=9.81) -> Path:
+    """Figs. 17–19: γ̄ᶜ H/U (γ̄ at x̂ = 0.5) against a varied parameter, one line per sweep
+    (``tables``: label -> rows of sweep.csv); panel (b) the channel-mean depth ℋ/H."""
+    plt = _mpl()
+    U = math.sqrt(g * L)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10.5, 4.0))
+    for lab, rows in tables.items():
+        c, ls = (("tab:red", "-") if "no-slip" in lab else
+                 ("tab:blue", "--") if "free" in lab else ("tab:green", ":"))
+        for ax, col in ((a, "gamma_mean_hat"), (b, "h_channel_mean_hat")):
+            pts, xl = _study_points(rows, parameter, col, U, H_REF)
+            if len(pts):
+                ax.plot(pts[:, 0], pts[:, 1], color=c, ls=ls, marker="o", ms=4, label=lab)
+            ax.set_xlabel(xl)
+    a.set_ylabel("shearing parameter γ̄ᶜ H/U  (γ̄ at x̂ = 0.5)")
+    b.set_ylabel("channel-mean depth ℋ/H = (1/L)∫h dx / H")
+    a.set_title("(a) mean shear rate at mid-channel", fontsize=10, loc="left")
+    b.set_title("(b) channel-mean depth", fontsize=10, loc="left")
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return _save(fig, out)
+
+
+def power_law(x, a, b, n):
+    return a * np.power(x, n) + b
+
+
+def fit_power_law(tan_delta, depth_hat) -> dict:
+    """Fit ℋ/H = a tanⁿδ + b by scipy.optimize.curve_fit (start: the paper's values)."""
+    from scipy.optimize import curve_fit
+    x, y = np.asarray(tan_delta, float), np.asarray(depth_hat, float)
+    popt, pcov = curve_fit(power_law, x, y, p0=(0.19, 0.38, 1.3), maxfev=20000)
+    err = np.sqrt(np.diag(pcov))
+    res = y - power_law(x, *popt)
+    paper = power_law(x, 0.19, 0.38, 1.3)
+    return {"a": float(popt[0]), "b": float(popt[1]), "n": float(popt[2]),
+            "a_err": float(err[0]), "b_err": float(err[1]), "n_err": float(err[2]),
+            "rms_residual": float(np.sqrt(np.mean(res ** 2))),
+            "rms_vs_paper_curve": float(np.sqrt(np.mean((y - paper) ** 2))),
+            "tan_delta": x.tolist(), "depth_hat": y.tolist()}
+
+
+def fig10(tables: dict, out, L=1.0, g=9.81) -> dict:
+    """Fig. 10: channel-mean depth ℋ/H against tan δ (plus marks), the fitted power law
+    a tanⁿδ + b (grey) and the paper's (a, b, n) = (0.19, 0.38, 1.3) (dashed); returns the fit."""
+    plt = _mpl()
+    U = math.sqrt(g * L)
+    rows = [r for rs in tables.values() for r in rs]
+    pts, _ = _study_points(rows, "basal.friction_angle_deg", "h_channel_mean_hat", U, H_REF)
+    fit = fit_power_law(pts[:, 0], pts[:, 1])
+    fig, ax = plt.subplots(figsize=(6.0, 4.2))
+    xx = np.linspace(0, max(1.0, pts[:, 0].max()), 200)
+    ax.plot(xx, power_law(xx, fit["a"], fit["b"], fit["n"]), color="0.5", lw=2,
+            label=f"fit: {fit['a']:.3f} tan^{fit['n']:.2f}δ + {fit['b']:.3f}")
+    ax.plot(xx, power_law(xx, 0.19, 0.38, 1.3), color="k", ls="--", lw=0.8,
+            label="paper: 0.19 tan^1.3δ + 0.38")
+    ax.plot(pts[:, 0], pts[:, 1], "k+", ms=10, mew=1.5, label="femchute (Coulomb)")
+    ax.set_xlabel("friction coefficient tan δ")
+    ax.set_ylabel("channel-mean depth ℋ/H = (1/L)∫h dx / H")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    _save(fig, out)
+    return fit
+
+
+# --------------------------------------------------------------------------- all + CLI
+FIGURES = {
+    "fig05_depth_velocity_mid": (fig5, False),
+    "fig06_velocity_vectors": (fig6, True),
+    "fig07_surface_bed_velocity": (fig7, True),
+    "fig08_mean_velocity": (fig8, True),
+    "fig09_depth": (fig9, True),
+    "fig11_pressure": (fig11, True),
+    "fig12_dynamic_pressure": (fig12, True),
+    "fig13_mean_shear_rate": (fig13, True),
+    "fig14_velocity_profiles": (fig14, True),
+    "fig15_shear_rate_profiles": (fig15, True),
+    "fig16_froude": (fig16, True),
+}
+
+
+def plot_all(runs, out_dir, time_hat=None, snapshot_times=SNAPSHOT_TIMES,
+             stream=None) -> list[Path]:
+    """Every figure for the runs into ``out_dir``; figures that cannot be made (e.g. no
+    fields written) are reported and skipped.  Returns the files written."""
+    runs = _runs(runs)
+    out_dir = Path(out_dir)
+    stream = sys.stdout if stream is None else stream
+    written = []
+    for name, (fn, timed) in FIGURES.items():
+        try:
+            args = (runs, out_dir / f"{name}.png") + ((time_hat,) if timed else ())
+            written.append(fn(*args))
+        except (FileNotFoundError, ValueError, KeyError) as exc:
+            print(f"plot: skipped {name}: {exc}", file=stream)
+    for r in runs:
+        if not r.has_fields:
+            print(f"plot: skipped snapshots of {r.name}: no fields", file=stream)
+            continue
+        n = snapshot_figure_number(r)
+        written.append(snapshots(r, out_dir / f"fig{n}_snapshots_{r.name}.png",
+                                 times=snapshot_times))
+    for p in written:
+        print(f"plot: wrote {p}", file=stream)
+    return written
+
+
+def add_command(subparsers) -> None:
+    p = subparsers.add_parser(
+        "plot", help="the paper's figures (5-9, 11-16, 20-22) from run directories",
+        description="Write the seed paper's figures, in its scalings, for one or more run "
+                    "directories (figures comparing bed laws overlay the runs).")
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories")
+    p.add_argument("--out", default="figures", help="directory for the PNGs (default figures)")
+    p.add_argument("--time", type=float, default=None, metavar="T",
+                   help="output time in t/T, T = sqrt(L/g) (default: each run's last output)")
+    p.add_argument("--snapshot-times", default=",".join(f"{t:g}" for t in SNAPSHOT_TIMES),
+                   help="comma-separated t/T of the Figs. 20-22 snapshots")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    try:
+        runs = [Run(d) for d in args.runs]
+    except FileNotFoundError as exc:
+        print(f"femchute plot: error: {exc}", file=sys.stderr)
+        return 2
+    times = tuple(float(t) for t in args.snapshot_times.split(",") if t.strip())
+    plot_all(runs, args.out, args.time, times)
+    return 0

@@ -1,0 +1,407 @@
+"""Parameter sweeps: ``femchute sweep CASE.toml --vary section.key=v1,v2,... [--vary ...]``.
+
+The variants (the cartesian product of the ``--vary`` lists) run in parallel on a local process
+pool (``--workers N``, concurrent.futures) or on an existing Dask distributed cluster
+(``--scheduler ADDRESS``; ``distributed`` is imported only then).  Each variant gets its own run
+directory under ``--out`` named from its varied values (``friction_angle_deg-25``,
+``inclination_deg-40__viscosity-0.02``); a rerun skips variants whose directory holds a
+finished ``summary.json``.  ``sweep.csv`` collects one row of scalar results per variant and is
+rewritten as variants finish:
+
+    variant, <varied keys>, status, h_channel_mean, h_channel_mean_hat, gamma_mean,
+    gamma_mean_hat, u_mean_out, u_mean_out_hat, h_mid, u_mean_mid, u_surf_mid, u_base_mid,
+    t_steady, t_steady_hat, t_steady5_hat, t_end, wall_time_s, dir, message
+
+    h_channel_mean   (1/L) ∫₀ᴸ h dx at the final output (midpoint rule over the columns), m
+    gamma_mean       γ̄ = (u_surf − u_b)/h at x̂ = 0.5 (linear interpolation), 1/s
+    u_mean_out       ū averaged over the last 5 % of the channel (x̂ ≥ 0.95), m/s
+    h_mid ... u_base_mid   h, ū, u_surf, u_b at x̂ = 0.5 at the final output
+    t_steady         first t after which h_mid and u_mean_mid of timeseries.csv (each smoothed
+                     by a running mean over 0.1 T) stay within 1 % of their final values, s
+                     (NaN if they never do); t_steady5_hat: the same with 5 %
+    *_hat            in the paper's scalings (29): h/H, γ̄ H/U, u/U, t/T; H = 0.15 m,
+                     U = sqrt(g L), T = sqrt(L/g)
+
+Progress: one line per finished (or skipped) variant on stdout.  Exit code 0 when every variant
+finished, 1 when one failed.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import math
+import os
+import re
+import sys
+import time
+import tomllib
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from .cases import CaseError, load_case
+
+#: the paper's depth scale H (inflow height of Sec. 4.1), m
+H_REF = 0.15
+
+SCALAR_COLUMNS = ("status", "h_channel_mean", "h_channel_mean_hat", "gamma_mean",
+                  "gamma_mean_hat", "u_mean_out", "u_mean_out_hat", "h_mid", "u_mean_mid",
+                  "u_surf_mid", "u_base_mid", "t_steady", "t_steady_hat", "t_steady5_hat",
+                  "t_end", "wall_time_s")
+
+
+# ------------------------------------------------------------------------ scalar results
+def _smooth(t, f, window):
+    """Running mean of f over the time window (s) ending at each sample."""
+    f = np.asarray(f, float)
+    out = np.full_like(f, np.nan)
+    j = 0
+    csum = np.concatenate([[0.0], np.cumsum(np.nan_to_num(f))])
+    cnt = np.concatenate([[0], np.cumsum(np.isfinite(f))])
+    for i in range(len(t)):
+        while t[j] < t[i] - window:
+            j += 1
+        n = cnt[i + 1] - cnt[j]
+        if n == i + 1 - j:          # no NaN inside the window
+            out[i] = (csum[i + 1] - csum[j]) / n
+    return out
+
+
+def steady_time(t, series, rel_tol=0.01, window=0.0):
+    """First time after which every series (smoothed over ``window``) stays within
+    ``rel_tol`` of its final value; NaN if the last sample is the first such."""
+    t = np.asarray(t, float)
+    ok = np.ones(len(t), bool)
+    for f in series:
+        fs = _smooth(t, f, window) if window > 0 else np.asarray(f, float)
+        final = fs[-1]
+        if not np.isfinite(final):
+            return math.nan
+        with np.errstate(invalid="ignore"):
+            ok &= np.abs(fs - final) <= rel_tol * abs(final)
+    bad = np.nonzero(~ok)[0]
+    i = bad[-1] + 1 if len(bad) else 0
+    return float(t[i]) if i < len(t) - 1 else math.nan
+
+
+def final_profile(run_dir, time=None):
+    """profiles.csv at the output time nearest ``time`` (s; default the last), as a dict."""
+    from .io import read_csv
+    prof = read_csv(Path(run_dir) / "profiles.csv")
+    ts = np.unique(prof["t"])
+    t = ts[-1] if time is None else ts[np.argmin(np.abs(ts - time))]
+    sel = prof["t"] == t
+    return {k: v[sel] for k, v in prof.items()}
+
+
+def run_scalars(run_dir) -> dict:
+    """The scalar results of a finished run directory (see the module docstring)."""
+    from .io import read_csv
+    run_dir = Path(run_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    case = tomllib.loads((run_dir / "case.toml").read_text())
+    L = case["geometry"]["length"]
+    g = case["geometry"].get("gravity", 9.81)
+    U, T = math.sqrt(g * L), math.sqrt(L / g)
+    out = {"status": summary.get("status", "?"), "t_end": summary.get("t_end", math.nan),
+           "wall_time_s": summary.get("wall_time_s", math.nan)}
+    try:
+        p = final_profile(run_dir)
+    except (OSError, ValueError, IndexError):
+        p = None
+    if p is not None and len(p["x"]):
+        x, h = p["x"], p["h"]
+        dx = L / len(x)
+        out["h_channel_mean"] = float(np.sum(h) * dx / L)
+        xm = 0.5 * L
+
+        def at_mid(col):
+            # NaN (no material) in a neighbouring column gives NaN
+            return float(np.interp(xm, x, p[col]))
+        out["gamma_mean"] = at_mid("gamma_mean")
+        out["h_mid"] = at_mid("h")
+        out["u_mean_mid"] = at_mid("u_mean")
+        out["u_surf_mid"] = at_mid("u_surf")
+        out["u_base_mid"] = at_mid("u_base")
+        tail = (x >= 0.95 * L) & np.isfinite(p["u_mean"])
+        out["u_mean_out"] = float(np.mean(p["u_mean"][tail])) if tail.any() else math.nan
+    try:
+        ts = read_csv(run_dir / "timeseries.csv")
+        series = (ts["h_mid"], ts["u_mean_mid"])
+        out["t_steady"] = steady_time(ts["t"], series, 0.01, 0.1 * T)
+        out["t_steady5_hat"] = steady_time(ts["t"], series, 0.05, 0.1 * T) / T
+    except (OSError, ValueError, KeyError):
+        pass
+    for k in ("h_channel_mean", "gamma_mean", "u_mean_out", "h_mid", "u_mean_mid",
+              "u_surf_mid", "u_base_mid", "t_steady", "t_steady5_hat"):
+        out.setdefault(k, math.nan)
+    out["h_channel_mean_hat"] = out["h_channel_mean"] / H_REF
+    out["gamma_mean_hat"] = out["gamma_mean"] * H_REF / U
+    out["u_mean_out_hat"] = out["u_mean_out"] / U
+    out["t_steady_hat"] = out["t_steady"] / T
+    return out
+
+
+def finished(run_dir) -> bool:
+    """The directory holds a finished run (its summary.json says so)."""
+    try:
+        return json.loads((Path(run_dir) / "summary.json").read_text())["status"] == "finished"
+    except (OSError, ValueError, KeyError):
+        return False
+
+
+# ----------------------------------------------------------------------------- variants
+def parse_vary(items: list[str]) -> list[tuple[str, list[str]]]:
+    """``["section.key=v1,v2", ...]`` -> ``[("section.key", ["v1", "v2"]), ...]``."""
+    out = []
+    for item in items:
+        if "=" not in item:
+            raise CaseError(f"--vary {item!r}: must be section.key=v1,v2,...")
+        lhs, rhs = item.split("=", 1)
+        lhs = lhs.strip()
+        if lhs.count(".") != 1 or not all(lhs.split(".")):
+            raise CaseError(f"--vary {item!r}: must be section.key=v1,v2,...")
+        values = [v.strip() for v in rhs.split(",") if v.strip()]
+        if not values:
+            raise CaseError(f"--vary {item!r}: no values")
+        if any(lhs == k for k, _ in out):
+            raise CaseError(f"--vary {lhs} given twice")
+        out.append((lhs, values))
+    return out
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9.+-]+", "_", text).strip("_")
+
+
+def variants(vary: list[tuple[str, list[str]]]) -> list[tuple[str, dict[str, str]]]:
+    """The cartesian product of the varied values: ``[(name, {section.key: value}), ...]``.
+
+    The name joins ``key-value`` of every varied key with ``__``; the section is kept only
+    where two varied keys share a name."""
+    keys = [k for k, _ in vary]
+    short = [k.split(".")[1] for k in keys]
+    labels = [s if short.count(s) == 1 else k.replace(".", "_") for k, s in zip(keys, short)]
+    out = []
+    for combo in itertools.product(*[vals for _, vals in vary]):
+        name = "__".join(f"{lab}-{_slug(v)}" for lab, v in zip(labels, combo)) or "base"
+        out.append((name, dict(zip(keys, combo))))
+    names = [n for n, _ in out]
+    if len(set(names)) != len(names):
+        raise CaseError("--vary: two variants map to the same directory name")
+    return out
+
+
+def _limit_threads():
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+def run_variant(case_path: str, overrides: list[str], out_dir: str, name: str) -> dict:
+    """Run one variant (in a worker process) unless its directory holds a finished run;
+    returns its scalar results plus ``skipped``, ``message`` and ``dir``."""
+    _limit_threads()
+    from .simulation import SimulationError, run_case
+    out = Path(out_dir)
+    if finished(out):
+        res = run_scalars(out)
+        res.update(skipped=True, message="", dir=str(out))
+        return res
+    message = ""
+    try:
+        case = load_case(case_path, overrides)
+        case = case.replace(**{"case.name": f"{case.case.name}-{name}"})
+        run_case(case, out, quiet=True, force=True)
+    except SimulationError as exc:
+        message = str(exc)
+    except CaseError as exc:
+        return {"status": "bad-input", "message": str(exc), "dir": str(out), "skipped": False}
+    except Exception as exc:  # noqa: BLE001 - report, keep the other variants going
+        return {"status": "error", "message": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(), "dir": str(out), "skipped": False}
+    try:
+        res = run_scalars(out)
+    except (OSError, ValueError, KeyError) as exc:
+        res = {"status": "error", "message": f"no results: {exc}"}
+    res.update(skipped=False, message=message or res.get("message", ""), dir=str(out))
+    return res
+
+
+def _write_table(path: Path, keys: list[str], rows: list[dict]) -> None:
+    from .io import atomic_write
+    cols = ["variant", *keys, *SCALAR_COLUMNS, "dir", "message"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for r in rows:
+        vals = []
+        for c in cols:
+            v = r.get(c, "")
+            if isinstance(v, float):
+                v = "nan" if v != v else repr(v)
+            vals.append(v)
+        w.writerow(vals)
+    atomic_write(path, buf.getvalue())
+
+
+def read_sweep(path) -> list[dict]:
+    """sweep.csv as a list of row dicts (numbers converted to float where they parse)."""
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        for k, v in r.items():
+            try:
+                r[k] = float(v)
+            except (TypeError, ValueError):
+                pass
+    return rows
+
+
+def _executor(workers: int, scheduler):
+    """(submit(fn, *args) -> future, as_completed(futures), close()) for a pool or Dask."""
+    if scheduler is not None:
+        try:
+            import distributed
+        except ImportError:
+            raise CaseError("--scheduler needs the Dask 'distributed' package: "
+                            "pip install 'femchute[dask]' (or pip install distributed)") from None
+        own = not isinstance(scheduler, distributed.Client)
+        try:
+            client = distributed.Client(scheduler) if own else scheduler
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise CaseError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+
+        def submit(fn, *args):
+            return client.submit(fn, *args, pure=False)
+
+        def close(cancel=False):
+            if own:
+                client.close()
+        return submit, distributed.as_completed, close
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    _limit_threads()          # inherited by the spawned workers before numpy loads
+    pool = cf.ProcessPoolExecutor(max_workers=max(1, workers),
+                                  mp_context=mp.get_context("spawn"))
+
+    def close(cancel=False):
+        pool.shutdown(wait=not cancel, cancel_futures=cancel)
+    return pool.submit, cf.as_completed, close
+
+
+def run_sweep(case_path, vary: list[str], out_dir, workers: int = 1, scheduler=None,
+              overrides: list[str] | None = None, stream=None) -> list[dict]:
+    """Run the variants of ``case_path`` given by the ``--vary`` strings ``vary``; write
+    ``out_dir/<variant>/`` and ``out_dir/sweep.csv``; return the rows of sweep.csv.
+
+    ``scheduler``: None (a local process pool of ``workers`` processes), a Dask scheduler
+    address, or a ``distributed.Client``."""
+    overrides = list(overrides or [])
+    spec = parse_vary(vary)
+    stream = sys.stdout if stream is None else stream
+    var = variants(spec)
+    keys = [k for k, _ in spec]
+    # validate every variant before starting any
+    for name, vals in var:
+        load_case(case_path, overrides + [f"{k}={v}" for k, v in vals.items()])
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = [dict(variant=name, **vals, status="pending") for name, vals in var]
+    table = out_dir / "sweep.csv"
+    _write_table(table, keys, rows)
+
+    def report(i, res, n_done):
+        rows[i].update({k: v for k, v in res.items() if k not in ("skipped", "traceback")})
+        rows[i]["dir"] = os.path.relpath(res.get("dir", out_dir / var[i][0]), out_dir)
+        _write_table(table, keys, rows)
+        what = "skipped (finished before)" if res.get("skipped") else res.get("status", "?")
+        line = f"[{n_done}/{len(var)}] {var[i][0]}: {what}"
+        if res.get("status") == "finished":
+            line += (f", H/H = {res['h_channel_mean_hat']:.4f}, gamma_c H/U = "
+                     f"{res['gamma_mean_hat']:.4f}, u_out/U = {res['u_mean_out_hat']:.4f}, "
+                     f"t_steady/T = {res['t_steady_hat']:.2f}, wall {res['wall_time_s']:.1f} s")
+        elif res.get("message"):
+            line += f": {res['message']}"
+        print(line, file=stream, flush=True)
+        if res.get("traceback"):
+            print(res["traceback"], file=sys.stderr, flush=True)
+
+    todo = []
+    n_done = 0
+    for i, (name, vals) in enumerate(var):
+        d = out_dir / name
+        if finished(d):
+            n_done += 1
+            res = run_scalars(d)
+            res.update(skipped=True, dir=str(d), message="")
+            report(i, res, n_done)
+        else:
+            todo.append(i)
+    if todo:
+        submit, as_completed, close = _executor(workers, scheduler)
+        cancel = False
+        try:
+            futs = {}
+            for i in todo:
+                name, vals = var[i]
+                ov = overrides + [f"{k}={v}" for k, v in vals.items()]
+                futs[submit(run_variant, str(Path(case_path).resolve()), ov,
+                            str((out_dir / name).resolve()), name)] = i
+            for fut in as_completed(list(futs)):
+                i = futs[fut]
+                try:
+                    res = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a dead worker
+                    res = {"status": "error", "message": f"{type(exc).__name__}: {exc}",
+                           "dir": str(out_dir / var[i][0])}
+                n_done += 1
+                report(i, res, n_done)
+        except KeyboardInterrupt:
+            cancel = True
+            raise
+        finally:
+            close(cancel)
+    return rows
+
+
+# -------------------------------------------------------------------------------- CLI
+def add_command(subparsers) -> None:
+    p = subparsers.add_parser(
+        "sweep", help="run a case for the cartesian product of parameter values",
+        description="Run the variants of a case (cartesian product of the --vary lists) in "
+                    "parallel; one run directory per variant and sweep.csv with the scalar "
+                    "results. A rerun skips variants that finished.")
+    p.add_argument("case", help="base case file (TOML)")
+    p.add_argument("--vary", action="append", default=[], required=True,
+                   metavar="SECTION.KEY=V1,V2,...", help="values of one key (repeatable)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a key of every variant (repeatable)")
+    p.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 2) // 2),
+                   help="processes of the local pool (default: half the cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on an existing Dask distributed cluster, e.g. tcp://host:8786")
+    p.add_argument("--out", help="sweep directory (default runs/sweeps/<case name>)")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    case = load_case(args.case, args.set)
+    out = Path(args.out) if args.out else Path("runs") / "sweeps" / case.case.name
+    t0 = time.perf_counter()
+    try:
+        rows = run_sweep(args.case, args.vary, out, workers=args.workers,
+                         scheduler=args.scheduler, overrides=args.set)
+    except KeyboardInterrupt:
+        print(f"\nfemchute sweep: interrupted; finished variants are kept in {out}",
+              file=sys.stderr)
+        return 130
+    bad = [r["variant"] for r in rows if r.get("status") != "finished"]
+    print(f"sweep: {len(rows) - len(bad)}/{len(rows)} variants finished in "
+          f"{time.perf_counter() - t0:.1f} s; table {out / 'sweep.csv'}")
+    if bad:
+        print(f"sweep: not finished: {', '.join(bad)}", file=sys.stderr)
+        return 1
+    return 0
