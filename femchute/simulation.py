@@ -271,7 +271,7 @@ class Simulation:
                 if writer:
                     writer.record_step()
                     writer.output()
-                    loop["k_out"] = 1
+                loop["k_out"] = 1               # the output at t = 0 is done
             with stop:
                 while self.t < t_end * (1 - 1e-12):
                     next_out = loop["k_out"] * every

@@ -26,7 +26,7 @@ def test_cli_layer_writes_contract_files(tmp_path):
                  "timeseries.csv", "fields.xdmf", "fields.h5"):
         assert (out / name).exists(), name
     s = json.loads((out / "summary.json").read_text())
-    assert s["status"] == "ok" and s["solver"] == "fd-mac"
+    assert s["status"] == "finished" and s["solver"] == "fd-mac"
     assert s["dt"]["viscous_bound"] > 0 and s["dt"]["max"] <= s["dt"]["viscous_bound"]
     assert tuple(read_csv(out / "profiles.csv")) == PROFILE_COLUMNS
     assert tuple(read_csv(out / "stations.csv")) == STATION_COLUMNS
@@ -52,7 +52,7 @@ def test_short_chute_mass_balance(tmp_path, law):
                      ["mesh.nx=20", "mesh.nz=5", "time.end=0.06", "output.every=0.03",
                       f"basal.law=\"{law}\"", "output.fields=false"])
     s = run_fd(case, tmp_path / law, quiet=True)
-    assert s["status"] == "ok"
+    assert s["status"] == "finished"
     mb = s["mass_balance"]
     assert abs(mb["mass_error"]) <= 1e-12 * mb["inflow_volume"]
     assert mb["volume"] > 0.5 * mb["inflow_volume"]
