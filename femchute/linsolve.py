@@ -1,15 +1,47 @@
 """Sparse direct solvers for the step system, chosen by name.
 
 'superlu' is scipy's SuperLU (always available, the fallback); 'pardiso' is Intel MKL
-PARDISO through the optional package pypardiso (``pip install femchute[fast]``), unsymmetric
-mode (the step system is not symmetric: convection and the Coulomb pressure term).
-'auto' takes pardiso when it imports, else superlu.
+PARDISO through the optional package pypardiso (``pip install 'femchute[fast]'``),
+unsymmetric mode (mtype 11: the step system is not symmetric, because of convection and the
+Coulomb pressure term).  'auto' takes pardiso when it imports, else superlu.
+
+PARDISO's work has three phases: 11 (ordering and symbolic analysis: depends only on the
+sparsity pattern), 22 (numerical factorisation) and 33 (solve and iterative refinement).
+On the chute's step systems (bench/README.md) the analysis costs 1.5-4x the factorisation,
+so :class:`LinearSolver` keeps it while the pattern holds:
+
+* ``solve(A, b)``: the analysis is reused when A has exactly the pattern of the previous call;
+* ``solve(A, b, dofs=free)``, with ``dofs`` the (increasing) global indices of A's rows and
+  columns: A is embedded into a *sticky* pattern on a global index set G ⊇ dofs, the union of
+  the patterns seen so far; the dofs of G that are not in ``dofs`` get identity rows and
+  columns (x = 0 there, which is dropped).  The pattern then changes only when the fluid
+  reaches dofs or couplings never seen before, not each time the active set flickers.  The
+  sticky set is rebuilt from scratch when it has grown to more than ``max_slack`` times the
+  current system.
+
+Every answer is checked: finite, and relative residual below 1e-8; a PARDISO answer that
+fails the check is recomputed with a fresh analysis of A itself, then with SuperLU, before
+:class:`LinearSolveError` is raised.  ``LinearSolver.stats`` accumulates the time spent in
+analysis, factorisation, solve and the rest (embedding, checks), read by
+bench/chute_breakdown.py.
 """
 from __future__ import annotations
+
+import os
+import time
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+SOLVERS = ("superlu", "pardiso")
+
+# below this many unknowns PARDISO orders by minimum degree (iparm(2) = 0), which on the
+# chute's systems analyses 2-4x faster than nested dissection (METIS) and fills about as
+# little; above it METIS (iparm(2) = 2) factorises faster (bench/README.md).
+METIS_FROM = 40_000
+# below this many unknowns PARDISO runs on one thread unless told otherwise
+SERIAL_BELOW = 40_000
 
 
 def _have_pardiso() -> bool:
@@ -22,12 +54,14 @@ def _have_pardiso() -> bool:
 
 def resolve_solver(name: str) -> str:
     """The solver actually used for ``name`` ('auto' resolves by what is installed)."""
+    if isinstance(name, LinearSolver):
+        return name.name
     if name == "auto":
         return "pardiso" if _have_pardiso() else "superlu"
     if name == "pardiso" and not _have_pardiso():
         raise RuntimeError("discretisation.solver = 'pardiso' but pypardiso is not installed "
                            "(pip install 'femchute[fast]'); use 'superlu' or 'auto'")
-    if name not in ("superlu", "pardiso"):
+    if name not in SOLVERS:
         raise ValueError(f"discretisation.solver = {name!r}: unknown")
     return name
 
@@ -36,24 +70,363 @@ class LinearSolveError(RuntimeError):
     """The sparse solve failed or returned a non-finite or inaccurate answer."""
 
 
-def solve(A: sp.spmatrix, b: np.ndarray, solver: str = "superlu") -> np.ndarray:
-    """x with A x = b; checks that x is finite and the relative residual is below 1e-8."""
-    A = sp.csr_matrix(A)
-    if A.shape[0] == 0:
-        return np.zeros(0)
-    try:
-        if solver == "pardiso":
-            import pypardiso
-            x = pypardiso.spsolve(A, b)
-        else:
-            x = spla.splu(A.tocsc(), permc_spec="COLAMD").solve(b)
-    except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
-        raise LinearSolveError(f"sparse solve failed ({solver}): {exc}") from None
+def _check(A, x, b, label):
+    """Raise LinearSolveError unless x is finite and |A x - b| <= 1e-8 |b|."""
     if not np.all(np.isfinite(x)):
-        raise LinearSolveError(f"sparse solve ({solver}) returned non-finite values")
-    r = np.linalg.norm(A @ x - b)
-    scale = np.linalg.norm(b) + 1e-300
+        raise LinearSolveError(f"sparse solve ({label}) returned non-finite values")
+    # sums of squares without BLAS: a threaded BLAS dot on a loaded 2-core machine took
+    # milliseconds per call here (thread contention), more than the check itself
+    res = A @ x - b
+    r = float(np.sqrt(np.add.reduce(res * res)))
+    scale = float(np.sqrt(np.add.reduce(b * b))) + 1e-300
     if r > 1e-8 * scale and r > 1e-12:
-        raise LinearSolveError(f"sparse solve ({solver}) inaccurate: relative residual "
+        raise LinearSolveError(f"sparse solve ({label}) inaccurate: relative residual "
                                f"{r / scale:.2e}")
-    return x
+
+
+def _superlu(A, b):
+    try:
+        return spla.splu(A.tocsc(), permc_spec="COLAMD").solve(b)
+    except RuntimeError as exc:  # "Factor is exactly singular"
+        raise LinearSolveError(f"sparse solve failed (superlu): {exc}") from None
+
+
+def _csr(A):
+    A = A if (sp.issparse(A) and A.format == "csr") else sp.csr_matrix(A)
+    if A.dtype != np.float64:
+        A = A.astype(np.float64)
+    if not A.has_sorted_indices:
+        A = A.copy()
+        A.sort_indices()
+    if not A.has_canonical_format:
+        A = A.copy()
+        A.sum_duplicates()
+    return A
+
+
+_MKL = []
+
+
+def _mkl():
+    """pypardiso's loader of mkl_rt, made once per process (finding the library runs
+    ldconfig/gcc through ctypes.util.find_library: ~0.1-1 s)."""
+    if not _MKL:
+        from pypardiso import PyPardisoSolver
+        _MKL.append(PyPardisoSolver())
+    return _MKL[0]
+
+
+class _Pardiso:
+    """One MKL PARDISO handle (real unsymmetric, zero-based CSR) with explicit phases."""
+
+    def __init__(self, threads: int | None = None):
+        import ctypes
+
+        self._ct = ctypes
+        self._lib = _mkl()
+        self._call = self._lib._mkl_pardiso
+        self.pt = np.zeros(64, dtype=np.int64)
+        self.iparm = np.zeros(64, dtype=np.int32)
+        self.threads = threads
+        self.n = 0
+        self.ia = self.ja = None
+        self.analysed = False
+        self.factorised = False
+
+    def _set_threads(self):
+        # default: one thread below SERIAL_BELOW unknowns (no gain from a second thread there,
+        # and OpenMP threads competing with other processes slowed factorisations 2-10x),
+        # MKL's default (the physical cores) above
+        threads = self.threads or (1 if self.n < SERIAL_BELOW else (os.cpu_count() or 1))
+        if threads:
+            try:
+                self._lib.libmkl.MKL_Set_Num_Threads(self._ct.c_int(int(threads)))
+            except AttributeError:  # pragma: no cover - very old MKL
+                pass
+
+    def _iparm(self, n):
+        ip = self.iparm
+        ip[:] = 0
+        ip[0] = 1                          # iparm supplied
+        ip[1] = 2 if n >= METIS_FROM else 0  # ordering: METIS / minimum degree
+        ip[7] = 2                          # at most 2 iterative refinement steps
+        ip[9] = 13                         # pivot perturbation 1e-13
+        ip[10] = 1                         # scaling ...
+        ip[12] = 1                         # ... and weighted matching (unsymmetric default)
+        ip[34] = 1                         # zero-based ia/ja
+
+    def _run(self, phase, data, b=None, nrhs=1):
+        ct = self._ct
+        i32p, f64p = ct.POINTER(ct.c_int32), ct.POINTER(ct.c_double)
+        err = ct.c_int32(0)
+        if b is None:
+            b = np.zeros(self.n)
+        x = np.zeros_like(b)
+        self._call(self.pt.ctypes.data_as(ct.POINTER(ct.c_int64)),
+                   ct.byref(ct.c_int32(1)), ct.byref(ct.c_int32(1)),
+                   ct.byref(ct.c_int32(11)), ct.byref(ct.c_int32(phase)),
+                   ct.byref(ct.c_int32(self.n)),
+                   data.ctypes.data_as(f64p) if data is not None else None,
+                   self.ia.ctypes.data_as(i32p) if self.ia is not None else None,
+                   self.ja.ctypes.data_as(i32p) if self.ja is not None else None,
+                   None, ct.byref(ct.c_int32(nrhs)), self.iparm.ctypes.data_as(i32p),
+                   ct.byref(ct.c_int32(0)), b.ctypes.data_as(f64p), x.ctypes.data_as(f64p),
+                   ct.byref(err))
+        if err.value != 0:
+            raise LinearSolveError(f"PARDISO phase {phase} failed with error {err.value}")
+        return x
+
+    def analyse(self, indptr, indices, data):
+        """Phase 11 on a new pattern (the values inform scaling and matching)."""
+        self.release()
+        self.n = len(indptr) - 1
+        self.ia = np.ascontiguousarray(indptr, dtype=np.int32)
+        self.ja = np.ascontiguousarray(indices, dtype=np.int32)
+        self._iparm(self.n)
+        self._set_threads()
+        self._run(11, data)
+        self.analysed = True
+
+    def factorise(self, data):
+        self._set_threads()
+        self._run(22, data)
+        self.factorised = True
+
+    def solve(self, data, b):
+        return self._run(33, data, np.ascontiguousarray(b, dtype=np.float64))
+
+    def release(self):
+        if self.analysed:
+            try:
+                self._run(-1, None, np.zeros(max(self.n, 1)))
+            except LinearSolveError:  # pragma: no cover
+                pass
+        self.pt[:] = 0
+        self.analysed = self.factorised = False
+
+    def __del__(self):  # pragma: no cover - interpreter shutdown order
+        try:
+            self.release()
+        except Exception:
+            pass
+
+
+class _Sticky:
+    """A pattern on a global index set G that contains every pattern embedded so far."""
+
+    def __init__(self, G, indptr, indices):
+        self.G = G                     # sorted global indices, length m
+        self.m = len(G)
+        self.indptr, self.indices = indptr, indices
+        rows = np.repeat(np.arange(self.m, dtype=np.int64), np.diff(indptr))
+        self.keys = rows * self.m + indices     # sorted: CSR with sorted column indices
+        self.diag = np.searchsorted(self.keys, np.arange(self.m, dtype=np.int64) * (self.m + 1))
+
+    def locate(self, pos, A):
+        """Positions in this pattern of the entries of A embedded at rows/cols ``pos``
+        (None if some entry is outside)."""
+        rows = np.repeat(pos, np.diff(A.indptr))
+        keys = rows * self.m + pos[A.indices]
+        loc = np.searchsorted(self.keys, keys)
+        if loc.size and (loc[-1] >= len(self.keys)
+                         or not np.array_equal(self.keys[np.minimum(loc, len(self.keys) - 1)],
+                                               keys)):
+            return None
+        return loc
+
+
+def _union_pattern(G_old, sticky, dofs, A):
+    """G = G_old ∪ dofs and the CSR pattern (with full diagonal) of sticky ∪ A ∪ I on G."""
+    G = np.union1d(G_old, dofs) if G_old is not None else np.asarray(dofs, dtype=np.int64)
+    m = len(G)
+    parts_r, parts_c = [np.arange(m)], [np.arange(m)]
+    pa = np.searchsorted(G, dofs)
+    parts_r.append(np.repeat(pa, np.diff(A.indptr)))
+    parts_c.append(pa[A.indices])
+    if sticky is not None:
+        po = np.searchsorted(G, sticky.G)
+        r_old = np.repeat(np.arange(sticky.m), np.diff(sticky.indptr))
+        parts_r.append(po[r_old])
+        parts_c.append(po[sticky.indices])
+    r = np.concatenate(parts_r)
+    c = np.concatenate(parts_c)
+    P = sp.csr_matrix((np.ones(len(r), dtype=np.int8), (r, c)), shape=(m, m))
+    P.sum_duplicates()
+    P.sort_indices()
+    return G, P.indptr.astype(np.int64), P.indices.astype(np.int64)
+
+
+class LinearSolver:
+    """A sparse direct solver that keeps PARDISO's analysis while the pattern holds.
+
+    ``name``: 'auto', 'pardiso' or 'superlu'; ``threads``: MKL threads for PARDISO (default
+    the environment variable FEMCHUTE_PARDISO_THREADS, else MKL's own choice);
+    ``sticky``: embed systems given with ``dofs`` into the growing union pattern;
+    ``max_slack``: rebuild the sticky pattern when it has more than max_slack × the current
+    number of unknowns.
+    """
+
+    def __init__(self, name: str = "auto", threads: int | None = None, sticky: bool = True,
+                 max_slack: float = 1.5):
+        self.name = resolve_solver(name)
+        env = os.environ.get("FEMCHUTE_PARDISO_THREADS")
+        self.threads = threads if threads is not None else (int(env) if env else None)
+        self.sticky_enabled = sticky
+        self.max_slack = max_slack
+        self._pd = None
+        self._pattern = None      # (indptr, indices) of the analysed matrix (exact mode)
+        self._sticky = None
+        self.stats = dict(calls=0, analyses=0, factorisations=0, fallbacks=0,
+                          analysis=0.0, factorisation=0.0, solve=0.0, other=0.0,
+                          unknowns=0, system_unknowns=0)
+
+    def reset_stats(self):
+        for k in self.stats:
+            self.stats[k] = 0.0 if isinstance(self.stats[k], float) else 0
+
+    def __str__(self):
+        return self.name
+
+    def release(self):
+        """Free PARDISO's memory and forget the cached analysis."""
+        if self._pd is not None:
+            self._pd.release()
+        self._pattern = self._sticky = None
+
+    # ------------------------------------------------------------------ public
+    def solve(self, A, b, dofs=None) -> np.ndarray:
+        """x with A x = b; finite, relative residual below 1e-8 (else LinearSolveError).
+
+        ``dofs``: optional increasing global indices of A's rows/columns, enabling the
+        sticky pattern (PARDISO only)."""
+        t0 = time.perf_counter()
+        st = self.stats
+        A = _csr(A)
+        b = np.asarray(b, dtype=np.float64)
+        n = A.shape[0]
+        st["calls"] += 1
+        st["unknowns"] += n
+        if n == 0:
+            return np.zeros(0)
+        if not np.all(np.diff(A.indptr)):   # (PARDISO may crash on an empty row)
+            raise LinearSolveError("sparse solve: matrix is singular (empty row)")
+        if self.name == "superlu":
+            t1 = time.perf_counter()
+            x = _superlu(A, b)
+            t2 = time.perf_counter()
+            st["factorisation"] += t2 - t1     # SuperLU: factorisation and solve together
+            st["system_unknowns"] += n
+            _check(A, x, b, "superlu")
+            st["other"] += (t1 - t0) + (time.perf_counter() - t2)
+            return x
+        try:
+            x = self._pardiso(A, b, dofs, t0)
+            t3 = time.perf_counter()
+            _check(A, x, b, "pardiso")
+            st["other"] += time.perf_counter() - t3
+            return x
+        except LinearSolveError:
+            st["fallbacks"] += 1
+        # fresh analysis of A itself, then SuperLU
+        self.release()
+        try:
+            x = self._pardiso(A, b, None, time.perf_counter())
+            _check(A, x, b, "pardiso")
+            return x
+        except LinearSolveError:
+            self.release()
+        x = _superlu(A, b)
+        _check(A, x, b, "superlu after pardiso")
+        return x
+
+    # ----------------------------------------------------------------- pardiso
+    def _handle(self):
+        if self._pd is None:
+            self._pd = _Pardiso(self.threads)
+        return self._pd
+
+    def _pardiso(self, A, b, dofs, t0):
+        st = self.stats
+        pd = self._handle()
+        pos = None
+        if dofs is not None and self.sticky_enabled:
+            data, rhs, pos, fresh = self._embed(A, b, np.asarray(dofs, dtype=np.int64))
+        if pos is None:
+            self._sticky = None
+            same = (self._pattern is not None and pd.analysed and pd.n == A.shape[0]
+                    and np.array_equal(self._pattern[0], A.indptr)
+                    and np.array_equal(self._pattern[1], A.indices))
+            fresh = not same
+            data, rhs = A.data, b
+            if fresh:
+                self._pattern = (A.indptr.copy(), A.indices.copy())
+        else:
+            self._pattern = None
+        t1 = time.perf_counter()
+        st["other"] += t1 - t0
+        if fresh:
+            pi, pj = (self._sticky.indptr, self._sticky.indices) if pos is not None \
+                else (A.indptr, A.indices)
+            pd.analyse(pi, pj, data)
+            st["analyses"] += 1
+        t2 = time.perf_counter()
+        pd.factorise(data)
+        t3 = time.perf_counter()
+        y = pd.solve(data, rhs)
+        t4 = time.perf_counter()
+        st["analysis"] += t2 - t1
+        st["factorisation"] += t3 - t2
+        st["solve"] += t4 - t3
+        st["factorisations"] += 1
+        st["system_unknowns"] += pd.n
+        return y if pos is None else y[pos]
+
+    def _embed(self, A, b, dofs):
+        """Values and right side of A embedded into the sticky pattern (growing it if
+        needed); returns (data, rhs, pos, fresh) or (None,)*4 when dofs is unusable."""
+        if len(dofs) != A.shape[0] or (len(dofs) > 1 and np.any(np.diff(dofs) <= 0)):
+            return None, None, None, False
+        fresh = False
+        s = self._sticky
+        loc = None
+        if s is not None and s.m <= self.max_slack * len(dofs):
+            pos = np.searchsorted(s.G, dofs)
+            if pos[-1] < s.m and np.array_equal(s.G[pos], dofs):
+                loc = s.locate(pos, A)
+        else:
+            s = None
+        if loc is None:
+            G, ip, ix = _union_pattern(s.G if s is not None else None, s, dofs, A)
+            s = self._sticky = _Sticky(G, ip, ix)
+            pos = np.searchsorted(G, dofs)
+            loc = s.locate(pos, A)
+            fresh = True
+        data = np.zeros(len(s.keys))
+        pinned = np.ones(s.m, dtype=bool)
+        pinned[pos] = False
+        data[s.diag[pinned]] = 1.0
+        data[loc] += A.data            # CSR canonical: no duplicate entries in A
+        rhs = np.zeros(s.m)
+        rhs[pos] = b
+        return data, rhs, pos, fresh
+
+
+_DEFAULT: dict[str, LinearSolver] = {}
+
+
+def default_solver(name: str = "auto") -> LinearSolver:
+    """The process-wide LinearSolver for ``name`` (used by :func:`solve` given a name)."""
+    key = resolve_solver(name)
+    if key not in _DEFAULT:
+        _DEFAULT[key] = LinearSolver(key)
+    return _DEFAULT[key]
+
+
+def solve(A: sp.spmatrix, b: np.ndarray, solver="superlu", dofs=None) -> np.ndarray:
+    """x with A x = b; checks that x is finite and the relative residual is below 1e-8.
+
+    ``solver``: a name ('superlu', 'pardiso', 'auto': the process-wide solver of that name,
+    which reuses PARDISO's analysis for a repeated pattern) or a :class:`LinearSolver`.
+    ``dofs``: optional global indices of A's unknowns (see :class:`LinearSolver`)."""
+    ls = solver if isinstance(solver, LinearSolver) else default_solver(solver)
+    return ls.solve(A, b, dofs)

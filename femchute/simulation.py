@@ -25,7 +25,7 @@ from .diagnostics import Diagnostics
 from .discretisation import get_scheme
 from .io import (PROFILE_COLUMNS, STATION_COLUMNS, TIMESERIES_COLUMNS, FieldWriter, Table,
                  atomic_write, prepare_run_directory, write_json)
-from .linsolve import LinearSolveError, resolve_solver
+from .linsolve import LinearSolveError, LinearSolver, resolve_solver
 from .markers import Injector, MarkerSet, OverlayGrid, inflow_profile
 from .rheology import effective_viscosity
 from .stepper import get_stepper
@@ -57,6 +57,7 @@ class Simulation:
             scheme = get_scheme(case.discretisation.scheme)
             stepper = get_stepper(case.time.scheme)
             self.solver = resolve_solver(case.discretisation.solver)
+            self.linear_solver = LinearSolver(self.solver)
         except (KeyError, RuntimeError) as exc:
             raise CaseError(str(exc).strip("'\"")) from None
         self.disc = scheme(g.length, g.height, mesh.nx, mesh.nz,
@@ -131,7 +132,7 @@ class Simulation:
             x_new, info = self.stepper.step(
                 self.disc, self.x, dt, self.active_cells, self.fixed, self.fixed_values,
                 self.bed, self.gravity, self.viscosity_of, tcfg.picard_iterations,
-                tcfg.picard_tolerance, self.solver)
+                tcfg.picard_tolerance, self.linear_solver)
             for k in ("assembly", "solve"):
                 self.timings[k] += info.timings[k]
             self.solves += info.solves
@@ -167,7 +168,8 @@ class Simulation:
             raise SimulationError("steady_state needs fluid cells")
         x_new, info = self.stepper.step(
             self.disc, self.x, math.inf, self.active_cells, self.fixed, self.fixed_values,
-            self.bed, self.gravity, self.viscosity_of, max_iterations, tolerance, self.solver)
+            self.bed, self.gravity, self.viscosity_of, max_iterations, tolerance,
+            self.linear_solver)
         self.x = x_new
         return info.solves
 
@@ -361,9 +363,10 @@ _BED_STATE = ("state", "tensile", "unconverged_steps")
 
 
 def _plain_state(obj) -> dict:
-    """Array and number attributes of a stepper (e.g. a multistep history) for checkpoints."""
-    return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in vars(obj).items()
-            if isinstance(v, (np.ndarray, int, float, bool, type(None), list, tuple))}
+    """Data attributes of a stepper (e.g. a multistep history) for checkpoints."""
+    import copy
+    return {k: copy.deepcopy(v) for k, v in vars(obj).items()
+            if isinstance(v, (np.ndarray, int, float, bool, type(None), list, tuple, dict))}
 
 
 class _InterruptFlag:
@@ -492,6 +495,9 @@ class RunWriter:
                            "series": self.series.data},
                 "fields_written": self.fields.count if self.fields is not None else 0}
         atomic_write(self.dir / "checkpoint.pkl", pickle.dumps(blob, protocol=4))
+        # a resumed run starts with a fresh solver; forgetting the cached analysis here too
+        # makes both runs factorise the same matrices the same way (identical round-off)
+        self.sim.linear_solver.release()
 
     def restore(self) -> dict:
         """Load checkpoint.pkl into the simulation and the tables; returns the loop counters."""

@@ -76,6 +76,54 @@ def _to_full(vec, rep):
     return summed[rep]
 
 
+def _norm(v) -> float:
+    """Euclidean norm without BLAS (threaded BLAS calls cost more than they save here)."""
+    return float(np.sqrt(np.add.reduce(v * v)))
+
+
+def step_sweeps(disc, x_start, x_mass, dt_mass, active_cells, fixed, values, bed_law, gravity,
+                viscosity_of, picard_iterations, picard_tolerance, solver, friction):
+    """The solves of one step: assemble with the lagged fields of the current iterate (first
+    ``x_start``) and the mass term (u − x_mass)/dt_mass, solve with the Dirichlet and stuck
+    bed dofs, update the bed law's stick/slip states; repeat while a state changed or Picard
+    sweeps remain (relative change of u above ``picard_tolerance``).
+    ``friction()`` gives the bed friction callable of the current sweep.
+    Returns (x_new, StepInfo)."""
+    import time
+    info = StepInfo()
+    rep = disc.representative
+    x_iter = x_start
+    nu = disc.n_velocity
+    max_sweeps = picard_iterations + getattr(bed_law, "max_iterations", 0)
+    picard_done = 0
+    for _ in range(max_sweeps):
+        t0 = time.perf_counter()
+        system = disc.assemble(active_cells, x_iter, x_mass, dt_mass, gravity, viscosity_of,
+                               friction())
+        t1 = time.perf_counter()
+        stick = bed_law.stick_dofs()
+        all_fixed = np.concatenate([fixed, stick])
+        all_values = np.concatenate([values, np.zeros(len(stick))])
+        x_new = solve_constrained(system.matrix, system.rhs, system.active, all_fixed,
+                                  all_values, rep, solver)
+        t2 = time.perf_counter()
+        info.timings["assembly"] += t1 - t0
+        info.timings["solve"] += t2 - t1
+        info.solves += 1
+        info.active_dofs = len(system.active)
+        reaction = _to_full(system.base @ x_new - system.rhs, rep)
+        normal = _to_full(system.normal_force @ x_new, rep)
+        changed = bed_law.update(x_new, reaction, normal, system.active)
+        info.picard_change = (_norm(x_new[:nu] - x_iter[:nu])
+                              / max(_norm(x_new[:nu]), 1e-300))
+        x_iter = x_new
+        if not changed:
+            picard_done += 1
+            if picard_done >= picard_iterations or info.picard_change < picard_tolerance:
+                break
+    return x_iter, info
+
+
 @register_stepper
 class BackwardEuler:
     """Semi-implicit backward Euler: (u − uⁿ)/Δt + (a·∇)u − div(2 ν_eff D(u)) + ∇p = g."""
@@ -85,40 +133,10 @@ class BackwardEuler:
     def step(self, disc, x_old, dt, active_cells, fixed, values, bed_law, gravity,
              viscosity_of, picard_iterations=1, picard_tolerance=1e-6, solver="superlu"):
         """Advance x_old by dt; returns (x_new, StepInfo)."""
-        import time
-        info = StepInfo()
-        rep = disc.representative
         bed_law.start_step(x_old)
-        x_iter = x_old
-        nu = disc.n_velocity
-        max_sweeps = picard_iterations + getattr(bed_law, "max_iterations", 0)
-        picard_done = 0
-        for _ in range(max_sweeps):
-            t0 = time.perf_counter()
-            system = disc.assemble(active_cells, x_iter, x_old, dt, gravity, viscosity_of,
-                                   bed_law.friction())
-            t1 = time.perf_counter()
-            stick = bed_law.stick_dofs()
-            all_fixed = np.concatenate([fixed, stick])
-            all_values = np.concatenate([values, np.zeros(len(stick))])
-            x_new = solve_constrained(system.matrix, system.rhs, system.active, all_fixed,
-                                      all_values, rep, solver)
-            t2 = time.perf_counter()
-            info.timings["assembly"] += t1 - t0
-            info.timings["solve"] += t2 - t1
-            info.solves += 1
-            info.active_dofs = len(system.active)
-            reaction = _to_full(system.base @ x_new - system.rhs, rep)
-            normal = _to_full(system.normal_force @ x_new, rep)
-            changed = bed_law.update(x_new, reaction, normal, system.active)
-            du = np.linalg.norm(x_new[:nu] - x_iter[:nu])
-            info.picard_change = du / max(np.linalg.norm(x_new[:nu]), 1e-300)
-            x_iter = x_new
-            if not changed:
-                picard_done += 1
-                if picard_done >= picard_iterations or info.picard_change < picard_tolerance:
-                    break
-        return x_iter, info
+        return step_sweeps(disc, x_old, x_old, dt, active_cells, fixed, values, bed_law,
+                           gravity, viscosity_of, picard_iterations, picard_tolerance, solver,
+                           bed_law.friction)
 
 
 def _bdf2_coefficients(dt, dt_prev):
@@ -176,7 +194,6 @@ class BDF2:
              viscosity_of, picard_iterations=1, picard_tolerance=1e-6, solver="superlu"):
         """Advance x_old by dt; returns (x_new, StepInfo).  The first step (and every step
         after a restart, see :meth:`_history_usable`) is :class:`BackwardEuler`'s step."""
-        import time
         active_cells = np.asarray(active_cells)
         if not self._history_usable(disc, x_old, dt, active_cells):
             self.restarts += 1
@@ -189,38 +206,11 @@ class BDF2:
         dt_eff, c_n, c_nm1, e_n, e_nm1 = _bdf2_coefficients(dt, h["dt"])
         x_eff = c_n * x_old - c_nm1 * h["x_old"]
         x_star = e_n * x_old - e_nm1 * h["x_old"]
-        info = StepInfo()
-        rep = disc.representative
         bed_law.start_step(x_old)
-        nu = disc.n_velocity
-        max_sweeps = picard_iterations + getattr(bed_law, "max_iterations", 0)
-        picard_done = 0
-        x_iter = x_star
-        for _ in range(max_sweeps):
-            t0 = time.perf_counter()
-            system = disc.assemble(active_cells, x_iter, x_eff, dt_eff, gravity, viscosity_of,
-                                   self._friction(disc, bed_law.friction(), x_star))
-            t1 = time.perf_counter()
-            stick = bed_law.stick_dofs()
-            all_fixed = np.concatenate([fixed, stick])
-            all_values = np.concatenate([values, np.zeros(len(stick))])
-            x_new = solve_constrained(system.matrix, system.rhs, system.active, all_fixed,
-                                      all_values, rep, solver)
-            t2 = time.perf_counter()
-            info.timings["assembly"] += t1 - t0
-            info.timings["solve"] += t2 - t1
-            info.solves += 1
-            info.active_dofs = len(system.active)
-            reaction = _to_full(system.base @ x_new - system.rhs, rep)
-            normal = _to_full(system.normal_force @ x_new, rep)
-            changed = bed_law.update(x_new, reaction, normal, system.active)
-            du = np.linalg.norm(x_new[:nu] - x_iter[:nu])
-            info.picard_change = du / max(np.linalg.norm(x_new[:nu]), 1e-300)
-            x_iter = x_new
-            if not changed:
-                picard_done += 1
-                if picard_done >= picard_iterations or info.picard_change < picard_tolerance:
-                    break
+        x_iter, info = step_sweeps(
+            disc, x_star, x_eff, dt_eff, active_cells, fixed, values, bed_law, gravity,
+            viscosity_of, picard_iterations, picard_tolerance, solver,
+            lambda: self._friction(disc, bed_law.friction(), x_star))
         self._remember(disc, x_old, x_iter, dt, active_cells)
         return x_iter, info
 

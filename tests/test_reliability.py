@@ -26,9 +26,11 @@ def _run(out, *extra):
     return main(["run", str(COARSE), "--out", str(out), "--quiet", *extra])
 
 
-def test_resume_gives_the_outputs_of_an_uninterrupted_run(tmp_path):
-    assert _run(tmp_path / "full", "--set", "time.end=0.2") == 0
-    assert _run(tmp_path / "part", "--set", "time.end=0.1") == 0
+@pytest.mark.parametrize("scheme", ["backward-euler", "bdf2"])
+def test_resume_gives_the_outputs_of_an_uninterrupted_run(tmp_path, scheme):
+    s = ["--set", f"time.scheme='{scheme}'"]
+    assert _run(tmp_path / "full", "--set", "time.end=0.2", *s) == 0
+    assert _run(tmp_path / "part", "--set", "time.end=0.1", *s) == 0
     assert main(["run", "--resume", str(tmp_path / "part"), "--set", "time.end=0.2",
                  "--quiet"]) == 0
     for name in TABLES:

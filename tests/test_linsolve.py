@@ -1,0 +1,121 @@
+"""The sparse solver wrapper femchute.linsolve: answers, pattern reuse, fallbacks (no timing)."""
+import functools
+import sys
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from femchute import linsolve
+from femchute.discretisation import TaylorHoodQ2Q1
+from femchute.linsolve import LinearSolveError, LinearSolver, resolve_solver, solve
+from femchute.rheology import effective_viscosity
+from femchute.stepper import solve_constrained
+
+needs_pardiso = pytest.mark.skipif(not linsolve._have_pardiso(), reason="pypardiso missing")
+VISC = functools.partial(effective_viscosity, viscosity=0.01, yield_stress=0.04,
+                         regularisation=100.0)
+
+
+def step_system(nx=8, nz=4, cells=None, U=2.0, seed=0):
+    """A chute-like step system (Oseen, Bingham viscosity) on ``cells`` and its free dofs."""
+    disc = TaylorHoodQ2Q1(1.0, 0.25, nx, nz)
+    rng = np.random.default_rng(seed)
+    xa = disc.interpolate(velocity=lambda X, Z: (U * (Z / 0.25) ** 2 + 0.1 * rng.random(X.shape),
+                                                 0.0 * X))
+    cells = np.arange(disc.ncells) if cells is None else np.asarray(cells)
+    s = disc.assemble(cells, xa, xa, 0.002, (6.9, -6.9), VISC)
+    fixed = disc.velocity_dofs_where(lambda X, Z: np.isclose(Z, 0.0) | np.isclose(X, 0.0))
+    free = np.setdiff1d(s.active, fixed)
+    K = s.matrix.tocsr()
+    return K[free][:, free], s.rhs[free], free
+
+
+def test_superlu_solves_and_checks():
+    A, b, _ = step_system()
+    x = solve(A, b, "superlu")
+    assert np.linalg.norm(A @ x - b) <= 1e-10 * np.linalg.norm(b)
+    assert solve(sp.csr_matrix((0, 0)), np.zeros(0), "superlu").shape == (0,)
+
+
+@pytest.mark.parametrize("name", ["superlu", pytest.param("pardiso", marks=needs_pardiso)])
+def test_singular_raises(name):
+    A = sp.csr_matrix(np.array([[1.0, 2.0], [2.0, 4.0]]))
+    with pytest.raises(LinearSolveError):
+        LinearSolver(name).solve(A, np.array([1.0, 0.0]))
+    E = sp.csr_matrix(np.array([[1.0, 0.0], [0.0, 0.0]]))   # empty row
+    with pytest.raises(LinearSolveError):
+        LinearSolver(name).solve(E, np.array([1.0, 1.0]))
+
+
+@needs_pardiso
+def test_pardiso_matches_superlu():
+    A, b, _ = step_system(12, 5)
+    x1 = solve(A, b, "superlu")
+    x2 = LinearSolver("pardiso").solve(A, b)
+    assert np.abs(x1 - x2).max() <= 1e-10 * np.abs(x1).max()
+
+
+@needs_pardiso
+def test_pattern_reuse_equals_fresh_factorisation():
+    A1, b1, _ = step_system(seed=1)
+    A2, b2, _ = step_system(seed=2, U=3.0)      # same pattern, other values
+    assert np.array_equal(A1.indptr, A2.indptr) and np.array_equal(A1.indices, A2.indices)
+    assert abs(A1 - A2).max() > 1e-3
+    ls = LinearSolver("pardiso")
+    ls.solve(A1, b1)
+    x = ls.solve(A2, b2)
+    assert ls.stats["analyses"] == 1 and ls.stats["factorisations"] == 2
+    fresh = LinearSolver("pardiso").solve(A2, b2)
+    ref = solve(A2, b2, "superlu")
+    assert np.abs(x - fresh).max() <= 1e-10 * np.abs(ref).max()
+    assert np.abs(x - ref).max() <= 1e-10 * np.abs(ref).max()
+
+
+@needs_pardiso
+def test_sticky_pattern_subsets_give_the_same_answers():
+    nx, nz = 10, 4
+    ls = LinearSolver("pardiso")
+    big = np.arange(nx * nz)
+    mid = big[big % nz < 3]                      # the lower three quarters of the cells
+    low = big[big % nz < 2]
+    analyses = []
+    for cells, seed in ((mid, 0), (big, 1), (mid, 2), (big, 3), (mid, 4), (low, 5)):
+        A, b, free = step_system(nx, nz, cells, seed=seed)
+        x = ls.solve(A, b, dofs=free)
+        ref = solve(A, b, "superlu")
+        assert np.abs(x - ref).max() <= 1e-10 * np.abs(ref).max()
+        analyses.append(ls.stats["analyses"])
+    # mid: analysis; big: not contained, the union is analysed; mid and big again: kept;
+    # low: the sticky pattern is more than 1.5x the system, so it is rebuilt
+    assert analyses == [1, 2, 2, 2, 2, 3]
+
+
+@needs_pardiso
+def test_solve_constrained_with_solver_object():
+    disc = TaylorHoodQ2Q1(1.0, 0.25, 6, 3)
+    xa = disc.interpolate(velocity=lambda X, Z: (Z, 0.0 * X))
+    s = disc.assemble(np.arange(disc.ncells), xa, xa, 0.002, (6.9, -6.9), VISC)
+    fixed = disc.bed_dofs()
+    vals = np.zeros(len(fixed))
+    x1 = solve_constrained(s.matrix, s.rhs, s.active, fixed, vals, None, "superlu")
+    x2 = solve_constrained(s.matrix, s.rhs, s.active, fixed, vals, None,
+                           LinearSolver("pardiso"))
+    assert np.abs(x1 - x2).max() <= 1e-10 * np.abs(x1).max()
+
+
+def test_fallback_without_pypardiso(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pypardiso", None)     # import raises ImportError
+    assert not linsolve._have_pardiso()
+    assert resolve_solver("auto") == "superlu"
+    with pytest.raises(RuntimeError, match="pip install"):
+        resolve_solver("pardiso")
+    assert LinearSolver("auto").name == "superlu"
+    A, b, _ = step_system()
+    x = solve(A, b, "superlu")
+    assert np.linalg.norm(A @ x - b) <= 1e-10 * np.linalg.norm(b)
+
+
+def test_unknown_solver_name():
+    with pytest.raises(ValueError):
+        resolve_solver("mumps")
