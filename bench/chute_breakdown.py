@@ -47,33 +47,12 @@ PARTS = ["assembly", "analysis", "factorise", "fwd/back", "ls-other", "slicing",
 
 # ------------------------------------------------------------------------------ worker
 def _patch_stepper_sticky():
-    """The proposed femchute/stepper.py solve_constrained: same as now, plus dofs=free."""
-    import numpy as np
-    import scipy.sparse as sp
+    """The proposed change: femchute.stepper.solve_constrained with sticky=True (the
+    solver embeds each system in a growing pattern over global dofs)."""
+    import functools
 
     import femchute.stepper as st
-    from femchute.linsolve import solve
-
-    def solve_constrained(K, f, active, fixed, values, rep=None, solver="superlu"):
-        n = K.shape[0]
-        if rep is not None:
-            P = sp.csr_matrix((np.ones(n), (np.arange(n), rep)), shape=(n, n))
-            K = (P.T @ K @ P).tocsr()
-            f = P.T @ f
-            active = np.unique(rep[active])
-            fixed = rep[fixed]
-        x = np.zeros(n)
-        x[fixed] = values
-        fixed = np.unique(fixed)
-        free = np.setdiff1d(active, fixed, assume_unique=False)
-        Kf = K[free]
-        b = f[free] - Kf[:, fixed] @ x[fixed]
-        x[free] = solve(Kf[:, free], b, solver, dofs=free)
-        if rep is not None:
-            x = x[rep]
-        return x
-
-    st.solve_constrained = solve_constrained
+    st.solve_constrained = functools.partial(st.solve_constrained, sticky=True)
 
 
 def worker(nx, nz, solver, sticky, out):

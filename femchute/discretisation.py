@@ -24,28 +24,16 @@ from skfem import (Basis, ElementQuad1, ElementQuad2, ElementVector, FacetBasis,
                    asm)
 
 from . import forms
+from .registry import Registry
 from .rheology import strain_rate_norm
 
-_REGISTRY: dict[str, type] = {}
-
-
-def register(cls):
-    """Class decorator: make a discretisation available under ``cls.name``."""
-    _REGISTRY[cls.name] = cls
-    return cls
-
-
-def get_scheme(name: str):
-    """The discretisation class registered as ``name`` (error lists the known ones)."""
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise KeyError(f"discretisation.scheme = {name!r}: unknown; registered: "
-                       + ", ".join(sorted(_REGISTRY))) from None
-
-
-def schemes() -> dict[str, type]:
-    return dict(_REGISTRY)
+SCHEMES = Registry("discretisation.scheme")
+#: class decorator: make a discretisation available under ``cls.name``
+register = SCHEMES.register
+#: the discretisation class registered under a name (KeyError lists the known ones)
+get_scheme = SCHEMES.get
+#: all registered discretisations, name -> class
+schemes = SCHEMES.all
 
 
 @dataclass
@@ -218,13 +206,17 @@ class TaylorHoodQ2Q1:
         e = self._bases(active_cells)
         ub, fbu, fbp = e["ub"], e["fbu"], e["fbp"]
         nu, npr = self.n_velocity, self.n_pressure
+
+        def viscosity_at_quadrature(basis):
+            """ν_eff at the quadrature points of ``basis`` (from x_adv), or the given field."""
+            if viscosity_field is not None:
+                X = np.array(basis.global_coordinates())
+                return viscosity_field(X[0], X[1])
+            g = basis.interpolate(x_adv[:nu]).grad
+            return viscosity_of(strain_rate_norm(g[0][0], g[0][1], g[1][0], g[1][1]))
+
         ua = ub.interpolate(x_adv[:nu])
-        g = ua.grad
-        if viscosity_field is None:
-            nu_q = viscosity_of(strain_rate_norm(g[0][0], g[0][1], g[1][0], g[1][1]))
-        else:
-            X = np.array(ub.global_coordinates())
-            nu_q = viscosity_field(X[0], X[1])
+        nu_q = viscosity_at_quadrature(ub)
         A = asm(forms.viscous, ub, nu=nu_q) + asm(forms.convection, ub, a=np.array(ua))
         A = A + e["M"] / dt
         base = sp.bmat([[A, -e["G"].T], [-e["G"], None]], format="csr")
@@ -236,13 +228,7 @@ class TaylorHoodQ2Q1:
         zero = sp.csr_matrix((nu + npr, nu + npr))
         if fbu is None:
             return StepSystem(base, zero, zero, rhs, e["active"])
-        uf = fbu.interpolate(x_adv[:nu])
-        gf = uf.grad
-        if viscosity_field is None:
-            nu_f = viscosity_of(strain_rate_norm(gf[0][0], gf[0][1], gf[1][0], gf[1][1]))
-        else:
-            Xf = np.array(fbu.global_coordinates())
-            nu_f = viscosity_field(Xf[0], Xf[1])
+        nu_f = viscosity_at_quadrature(fbu)
         ones = np.ones_like(nu_f)
 
         def bed_operator(c):

@@ -13,25 +13,15 @@ import numpy as np
 import scipy.sparse as sp
 
 from .linsolve import solve
+from .registry import Registry
 
-_STEPPERS: dict[str, type] = {}
-
-
-def register_stepper(cls):
-    _STEPPERS[cls.name] = cls
-    return cls
-
-
-def get_stepper(name: str):
-    try:
-        return _STEPPERS[name]
-    except KeyError:
-        raise KeyError(f"time.scheme = {name!r}: unknown; registered: "
-                       + ", ".join(sorted(_STEPPERS))) from None
-
-
-def steppers() -> dict[str, type]:
-    return dict(_STEPPERS)
+STEPPERS = Registry("time.scheme")
+#: class decorator: make a time stepper available under ``cls.name``
+register_stepper = STEPPERS.register
+#: the stepper class registered under a name (KeyError lists the known ones)
+get_stepper = STEPPERS.get
+#: all registered steppers, name -> class
+steppers = STEPPERS.all
 
 
 @dataclass
@@ -43,11 +33,14 @@ class StepInfo:
     timings: dict = field(default_factory=lambda: {"assembly": 0.0, "solve": 0.0})
 
 
-def solve_constrained(K, f, active, fixed, values, rep=None, solver="superlu"):
+def solve_constrained(K, f, active, fixed, values, rep=None, solver="superlu",
+                      sticky=False):
     """Solve K x = f on the ``active`` dofs with x[fixed] = values and x = 0 elsewhere.
 
     With ``rep`` (periodic identification dof -> representative) the system is reduced
     to representatives first, K' = Pᵀ K P, f' = Pᵀ f with P[i, rep[i]] = 1.
+    ``sticky`` passes the free dofs to the solver so that it may embed the system in a
+    pattern over global dofs (see femchute.linsolve.LinearSolver; measured no faster, off).
     """
     n = K.shape[0]
     if rep is not None:
@@ -62,7 +55,7 @@ def solve_constrained(K, f, active, fixed, values, rep=None, solver="superlu"):
     free = np.setdiff1d(active, fixed, assume_unique=False)
     Kf = K[free]
     b = f[free] - Kf[:, fixed] @ x[fixed]
-    x[free] = solve(Kf[:, free], b, solver)
+    x[free] = solve(Kf[:, free], b, solver, dofs=free if sticky else None)
     if rep is not None:
         x = x[rep]
     return x

@@ -100,19 +100,8 @@ def test_bingham_film_steady_profile(make_layer, nz):
 
 
 # ------------------------------------------------------------------- d. free slip
-def test_free_slip_accelerates_at_g_sin_zeta_without_shear(make_layer):
-    sim = build(make_layer(basal={"law": "free-slip"}, initial={"velocity": 0.5},
-                           material={"yield_stress": 0.04}))
-    a = G * math.sin(math.radians(45.0))
-    z, pts = depth_points()
-    prev = depth_mean(sim)
-    for _ in range(5):
-        sim.advance(1e-3)
-        mean = depth_mean(sim)
-        assert abs((mean - prev) - a * 1e-3) < ROUNDOFF * mean
-        prev = mean
-        u = sim.disc.velocity_at(sim.x, pts)[:, 0]
-        assert np.ptp(u) < ROUNDOFF * mean
+# (free slip: mean acceleration g sin ζ without shear, for every registered element pair,
+#  is tests/test_discretisations.py::test_free_slip_accelerates_at_g_sin_zeta_without_shear)
 
 
 # --------------------------------------------------------------------- e. Coulomb
