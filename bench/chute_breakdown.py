@@ -59,7 +59,6 @@ def worker(nx, nz, solver, sticky, out):
     import resource
     import tomllib
 
-    import femchute.linsolve as ls
     from femchute.cases import case_to_toml, load_case, parse_case
     from femchute.simulation import build
     if sticky:
@@ -68,7 +67,7 @@ def worker(nx, nz, solver, sticky, out):
     d["mesh"]["nx"], d["mesh"]["nz"] = nx, nz
     d["discretisation"]["solver"] = solver
     sim = build(parse_case(d))
-    lsolver = ls.default_solver(sim.solver)
+    lsolver = sim.linear_solver          # the simulation's own solver object
     lsolver.reset_stats()
     sizes = []
     orig = lsolver.solve

@@ -115,6 +115,7 @@ class TaylorHoodQ2Q1:
         self.periodic = periodic_x
         self._rep = self._periodic_map() if periodic_x else None
         self._cache: dict = {}
+        self._gather_cache: dict = {}
 
     # ---------------------------------------------------------------- dof sets and maps
     @property
@@ -285,9 +286,30 @@ class TaylorHoodQ2Q1:
         self._ref = ref
         return ref
 
-    @staticmethod
-    def _coo(rows, cols, vals, shape):
-        return sp.coo_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=shape)
+    def reset_caches(self) -> None:
+        """Forget the cached scatter map, so the next assembly sums entries as a fresh object
+        would (checkpoints call this: a resumed run then repeats the same round-off)."""
+        self._gather_cache = {}
+
+    def _gather(self, cells, rows, cols, vals, n):
+        """Sum element entries into a CSR matrix.  When the fluid cell set is the one of the
+        previous call (layers, a quiet surface, the whole grid) a cached scatter map turns
+        this into one bincount; otherwise scipy's COO -> CSR (building a map costs a sort)."""
+        key = (len(cells), hash(cells.tobytes()))
+        cache = self._gather_cache
+        if cache.get("key") == key:
+            if "map" not in cache:
+                lin = rows * n + cols
+                uniq, inverse = np.unique(lin, return_inverse=True)
+                indptr = np.zeros(n + 1, dtype=np.int64)
+                np.cumsum(np.bincount(uniq // n, minlength=n), out=indptr[1:])
+                cache["map"] = (inverse, (uniq % n).astype(np.int32),
+                                indptr.astype(np.int32), len(uniq))
+            inverse, indices, indptr, nnz = cache["map"]
+            data = np.bincount(inverse, weights=vals, minlength=nnz)
+            return sp.csr_matrix((data, indices, indptr), shape=(n, n))
+        self._gather_cache = {"key": key}
+        return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
 
     def assemble(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
                  friction_of=None, viscosity_field=None) -> StepSystem:
@@ -322,7 +344,7 @@ class TaylorHoodQ2Q1:
                                np.broadcast_to(pd.T[:, None, :], (len(cells), 18, 4)).ravel(),
                                np.broadcast_to(ud.T[:, None, :], De.shape).ravel()])
         vals = np.concatenate([Ae.ravel(), De.transpose(0, 2, 1).ravel(), De.ravel()])
-        base = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+        base = self._gather(cells, rows, cols, vals, n)
         rhs = np.zeros(n)
         fe = gravity[0] * r["load"][0] + gravity[1] * r["load"][1]             # (18,)
         rhs[:nu] = np.bincount(ud.ravel(), weights=np.broadcast_to(fe[:, None], ud.shape).ravel(),

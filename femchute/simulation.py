@@ -498,6 +498,7 @@ class RunWriter:
         # a resumed run starts with a fresh solver; forgetting the cached analysis here too
         # makes both runs factorise the same matrices the same way (identical round-off)
         self.sim.linear_solver.release()
+        self.sim.disc.reset_caches()
 
     def restore(self) -> dict:
         """Load checkpoint.pkl into the simulation and the tables; returns the loop counters."""

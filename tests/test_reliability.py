@@ -26,11 +26,16 @@ def _run(out, *extra):
     return main(["run", str(COARSE), "--out", str(out), "--quiet", *extra])
 
 
-@pytest.mark.parametrize("scheme", ["backward-euler", "bdf2"])
-def test_resume_gives_the_outputs_of_an_uninterrupted_run(tmp_path, scheme):
+LAYER = ROOT / "cases" / "verification" / "coulomb-layer.toml"
+
+
+@pytest.mark.parametrize("case,scheme", [(COARSE, "backward-euler"), (COARSE, "bdf2"),
+                                         (LAYER, "backward-euler")])
+def test_resume_gives_the_outputs_of_an_uninterrupted_run(tmp_path, case, scheme):
     s = ["--set", f"time.scheme='{scheme}'"]
-    assert _run(tmp_path / "full", "--set", "time.end=0.2", *s) == 0
-    assert _run(tmp_path / "part", "--set", "time.end=0.1", *s) == 0
+    for name, end in (("full", 0.2), ("part", 0.1)):
+        assert main(["run", str(case), "--out", str(tmp_path / name), "--quiet", "--set",
+                     f"time.end={end}", *s]) == 0
     assert main(["run", "--resume", str(tmp_path / "part"), "--set", "time.end=0.2",
                  "--quiet"]) == 0
     for name in TABLES:
