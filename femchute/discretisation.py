@@ -299,7 +299,7 @@ class TaylorHoodQ2Q1:
         cache = self._gather_cache
         if cache.get("key") == key:
             if "map" not in cache:
-                lin = rows * n + cols
+                lin = rows.astype(np.int64) * n + cols.astype(np.int64)
                 uniq, inverse = np.unique(lin, return_inverse=True)
                 indptr = np.zeros(n + 1, dtype=np.int64)
                 np.cumsum(np.bincount(uniq // n, minlength=n), out=indptr[1:])
