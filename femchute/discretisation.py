@@ -15,6 +15,7 @@ A new pair is one new class with these members, registered with :func:`register`
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from typing import Callable
 
@@ -286,19 +287,24 @@ class TaylorHoodQ2Q1:
         self._ref = ref
         return ref
 
-    def reset_caches(self) -> None:
-        """Forget the cached scatter map, so the next assembly sums entries as a fresh object
-        would (checkpoints call this: a resumed run then repeats the same round-off)."""
-        self._gather_cache = {}
+    def cache_state(self) -> dict:
+        """The assembly's cached scatter map (part of a checkpoint: the cached and the
+        uncached sums differ in round-off, so a resumed run must continue with the cache)."""
+        return dict(self._gather_cache)
 
-    def _gather(self, cells, rows, cols, vals, n):
-        """Sum element entries into a CSR matrix.  When the fluid cell set is the one of the
-        previous call (layers, a quiet surface, the whole grid) a cached scatter map turns
-        this into one bincount; otherwise scipy's COO -> CSR (building a map costs a sort)."""
-        key = (len(cells), hash(cells.tobytes()))
+    def load_cache_state(self, state: dict) -> None:
+        self._gather_cache = dict(state)
+
+    def _gather(self, cells, rows_cols, vals, n):
+        """Sum element entries into a CSR matrix; ``rows_cols()`` gives their COO indices.
+        When the fluid cell set is the one of the previous call (layers, a quiet surface, the
+        whole grid) a cached scatter map turns this into one bincount; otherwise scipy's
+        COO -> CSR (building a map costs a sort, worth it only once the set repeats)."""
+        key = (len(cells), hashlib.blake2b(cells.tobytes(), digest_size=16).digest())
         cache = self._gather_cache
         if cache.get("key") == key:
             if "map" not in cache:
+                rows, cols = rows_cols()
                 lin = rows.astype(np.int64) * n + cols.astype(np.int64)
                 uniq, inverse = np.unique(lin, return_inverse=True)
                 indptr = np.zeros(n + 1, dtype=np.int64)
@@ -309,6 +315,7 @@ class TaylorHoodQ2Q1:
             data = np.bincount(inverse, weights=vals, minlength=nnz)
             return sp.csr_matrix((data, indices, indptr), shape=(n, n))
         self._gather_cache = {"key": key}
+        rows, cols = rows_cols()
         return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
 
     def assemble(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
@@ -334,17 +341,23 @@ class TaylorHoodQ2Q1:
         nu_q = viscosity_of(strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1], grad[:, 1, 0],
                                              grad[:, 1, 1]))      # (ne, 9)
         inv_dt = 0.0 if not np.isfinite(dt) else 1.0 / dt
-        Ae = (np.einsum("eq,qij->eij", nu_q, r["visc"])
-              + np.einsum("edq,dqij->eij", adv, r["conv"]) + inv_dt * r["mass"][None])
+        ne, nl = len(cells), r["mass"].shape[0]
+        Ae = (nu_q @ r["visc"].reshape(-1, nl * nl)                      # Σ_q ν_eq K_q
+              + adv.reshape(ne, -1) @ r["conv"].reshape(-1, nl * nl)    # Σ_dq a_deq C_dq
+              ).reshape(ne, nl, nl) + inv_dt * r["mass"][None]
         De = np.broadcast_to(-r["div"], (len(cells),) + r["div"].shape)     # (ne, 4, 18)
-        rows = np.concatenate([np.broadcast_to(ud.T[:, :, None], Ae.shape).ravel(),
-                               np.broadcast_to(ud.T[:, :, None], (len(cells), 18, 4)).ravel(),
-                               np.broadcast_to(pd.T[:, :, None], De.shape).ravel()])
-        cols = np.concatenate([np.broadcast_to(ud.T[:, None, :], Ae.shape).ravel(),
-                               np.broadcast_to(pd.T[:, None, :], (len(cells), 18, 4)).ravel(),
-                               np.broadcast_to(ud.T[:, None, :], De.shape).ravel()])
+        def rows_cols():
+            ne = len(cells)
+            rows = np.concatenate([np.broadcast_to(ud.T[:, :, None], Ae.shape).ravel(),
+                                   np.broadcast_to(ud.T[:, :, None], (ne, 18, 4)).ravel(),
+                                   np.broadcast_to(pd.T[:, :, None], De.shape).ravel()])
+            cols = np.concatenate([np.broadcast_to(ud.T[:, None, :], Ae.shape).ravel(),
+                                   np.broadcast_to(pd.T[:, None, :], (ne, 18, 4)).ravel(),
+                                   np.broadcast_to(ud.T[:, None, :], De.shape).ravel()])
+            return rows, cols
+
         vals = np.concatenate([Ae.ravel(), De.transpose(0, 2, 1).ravel(), De.ravel()])
-        base = self._gather(cells, rows, cols, vals, n)
+        base = self._gather(cells, rows_cols, vals, n)
         rhs = np.zeros(n)
         fe = gravity[0] * r["load"][0] + gravity[1] * r["load"][1]             # (18,)
         rhs[:nu] = np.bincount(ud.ravel(), weights=np.broadcast_to(fe[:, None], ud.shape).ravel(),
@@ -352,7 +365,10 @@ class TaylorHoodQ2Q1:
         if inv_dt:
             me = inv_dt * (r["mass"] @ x_old[ud])                                 # (18, ne)
             rhs[:nu] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=nu)
-        active = np.union1d(np.unique(ud), np.unique(pd))
+        active = self._gather_cache.get("active")
+        if active is None:
+            active = np.union1d(np.unique(ud), np.unique(pd))
+            self._gather_cache["active"] = active
         zero = sp.csr_matrix((n, n))
         bed_cells = cells[cells % self.nz == 0]
         if len(bed_cells) == 0:

@@ -214,7 +214,8 @@ class Simulation:
               "last_flux_out": self._last_flux_out, "timings": dict(self.timings),
               "bed": {k: v.copy() if isinstance(v, np.ndarray) else v
                       for k, v in vars(self.bed).items() if k in _BED_STATE},
-              "stepper": _plain_state(self.stepper)}
+              "stepper": _plain_state(self.stepper),
+              "assembly_cache": self.disc.cache_state()}
         if self.kind == "chute":
             st.update(markers=self.markers.positions.copy(),
                       injector_time=self.injector.time,
@@ -238,6 +239,7 @@ class Simulation:
             setattr(self.bed, k, v)
         for k, v in st["stepper"].items():
             setattr(self.stepper, k, v)
+        self.disc.load_cache_state(st["assembly_cache"])
         if self.kind == "chute":
             self.markers.positions = st["markers"].copy()
             self.injector.time = st["injector_time"]
@@ -495,10 +497,10 @@ class RunWriter:
                            "series": self.series.data},
                 "fields_written": self.fields.count if self.fields is not None else 0}
         atomic_write(self.dir / "checkpoint.pkl", pickle.dumps(blob, protocol=4))
-        # a resumed run starts with a fresh solver; forgetting the cached analysis here too
-        # makes both runs factorise the same matrices the same way (identical round-off)
+        # a resumed run starts with a fresh solver; forgetting PARDISO's cached analysis here
+        # too makes both runs factorise alike after a checkpoint at an output time (SuperLU
+        # keeps no state: with it a resumed run is identical after any checkpoint)
         self.sim.linear_solver.release()
-        self.sim.disc.reset_caches()
 
     def restore(self) -> dict:
         """Load checkpoint.pkl into the simulation and the tables; returns the loop counters."""
