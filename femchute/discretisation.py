@@ -290,7 +290,7 @@ class TaylorHoodQ2Q1:
     def cache_state(self) -> dict:
         """The assembly's cached scatter map (part of a checkpoint: the cached and the
         uncached sums differ in round-off, so a resumed run must continue with the cache)."""
-        return dict(self._gather_cache)
+        return dict(getattr(self, "_gather_cache", {}))
 
     def load_cache_state(self, state: dict) -> None:
         self._gather_cache = dict(state)
