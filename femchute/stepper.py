@@ -53,12 +53,24 @@ def solve_constrained(K, f, active, fixed, values, rep=None, solver="superlu",
     x[fixed] = values
     fixed = np.unique(fixed)
     free = np.setdiff1d(active, fixed, assume_unique=False)
-    Kf = K[free]
-    b = f[free] - Kf[:, fixed] @ x[fixed]
-    x[free] = solve(Kf[:, free], b, solver, dofs=free if sticky else None)
+    Kf = sp.csr_matrix(K)[free]
+    b = f[free] - Kf @ x                 # x holds the fixed values and zeros elsewhere
+    x[free] = solve(_columns(Kf, free, n), b, solver, dofs=free if sticky else None)
     if rep is not None:
         x = x[rep]
     return x
+
+
+def _columns(A, keep, n):
+    """A[:, keep] for a CSR matrix and sorted ``keep`` (numpy filtering of the entries;
+    several times faster than scipy's column fancy-indexing, same matrix)."""
+    position = np.full(n, -1, dtype=np.int64)
+    position[keep] = np.arange(len(keep))
+    col = position[A.indices]
+    inside = col >= 0
+    kept_before = np.concatenate([[0], np.cumsum(inside)])    # kept entries before each
+    indptr = kept_before[A.indptr]
+    return sp.csr_matrix((A.data[inside], col[inside], indptr), shape=(A.shape[0], len(keep)))
 
 
 def _to_full(vec, rep):

@@ -34,3 +34,20 @@ def test_fast_assembly_matches_generic(periodic):
         assert abs(A - B).max() <= 1e-12 * scale, name
     assert np.max(np.abs(a.rhs - b.rhs)) <= 1e-12 * np.max(np.abs(b.rhs))
     np.testing.assert_array_equal(a.active, b.active)
+
+
+def test_column_selection_equals_scipy_fancy_indexing():
+    """stepper._columns (used to cut the free block) gives scipy's A[:, keep] exactly,
+    empty rows (first, middle, last) included."""
+    import scipy.sparse as sp
+    from femchute.stepper import _columns
+    rng = np.random.default_rng(3)
+    A = sp.random(300, 300, density=0.05, format="lil", random_state=4)
+    for r in (0, 150, 299):
+        A[r] = 0
+    A = A.tocsr()
+    A.eliminate_zeros()
+    keep = np.sort(rng.choice(300, 200, replace=False))
+    B, C = _columns(A, keep, 300), A[:, keep]
+    assert np.array_equal(B.indptr, C.indptr) and np.array_equal(B.indices, C.indices)
+    assert np.array_equal(B.data, C.data)
