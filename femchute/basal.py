@@ -31,6 +31,8 @@ import numpy as np
 class BedLaw:
     """Interface: fixed bed dofs, a friction factor at bed quadrature points, active set."""
     name = "bed law"
+    #: whether :meth:`update` needs the bed reactions and normal forces (else None is passed)
+    needs_reactions = False
 
     def __init__(self, disc):
         self.disc = disc
@@ -85,6 +87,7 @@ class CoulombPaper(FreeSlip):
 class CoulombStick(FreeSlip):
     """Coulomb law with a stick state and N⁺ (see the module docstring)."""
     name = "coulomb (stick)"
+    needs_reactions = True
 
     def __init__(self, disc, friction_angle_deg, max_iterations=20):
         super().__init__(disc)

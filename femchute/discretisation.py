@@ -16,7 +16,6 @@ A new pair is one new class with these members, registered with :func:`register`
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -37,24 +36,32 @@ get_scheme = SCHEMES.get
 schemes = SCHEMES.all
 
 
-@dataclass
 class StepSystem:
     """One step's linear system on the full dof vector.
 
     ``matrix = base + friction``; ``base`` holds everything but the bed friction term,
     ``friction`` the Coulomb term ∫_bed c_F N v_x ds, ``normal_force`` the operator
-    x ↦ (∫_bed N φ_i ds)_i (the bed term with c_F = 1), for the stick/slip checks.
+    x ↦ (∫_bed N φ_i ds)_i (the bed term with c_F = 1), for the stick/slip checks; it may be
+    given as a function that builds it, and is then built on first use.
     ``active`` lists the dofs that touch a fluid cell.
     """
-    base: sp.csr_matrix
-    friction: sp.csr_matrix
-    normal_force: sp.csr_matrix
-    rhs: np.ndarray
-    active: np.ndarray
+
+    def __init__(self, base, friction, normal_force, rhs, active):
+        self.base, self.friction, self.rhs, self.active = base, friction, rhs, active
+        self._normal = normal_force
+        self._matrix = None
 
     @property
-    def matrix(self):
-        return self.base + self.friction
+    def normal_force(self) -> sp.csr_matrix:
+        if callable(self._normal):
+            self._normal = self._normal()
+        return self._normal
+
+    @property
+    def matrix(self) -> sp.csr_matrix:
+        if self._matrix is None:
+            self._matrix = self.base + self.friction if self.friction.nnz else self.base
+        return self._matrix
 
 
 # 1-D quadratic Lagrange basis on [0, 1] with nodes 0, 1/2, 1, and its derivative
@@ -392,7 +399,8 @@ class TaylorHoodQ2Q1:
             return sp.csr_matrix((np.concatenate([Bv.ravel(), Bp.ravel()]), (rr, cc)),
                                  shape=(n, n))
 
-        normal = bed_operator(np.ones_like(nu_b))
+        def normal():
+            return bed_operator(np.ones_like(nu_b))
         if friction_of is None:
             return StepSystem(base, zero, normal, rhs, active)
         xq = (bed_cells // self.nz)[:, None] * self.dx + r["bx"][None, :]

@@ -116,8 +116,10 @@ def step_sweeps(disc, x_start, x_mass, dt_mass, active_cells, fixed, values, bed
         info.timings["solve"] += t2 - t1
         info.solves += 1
         info.active_dofs = len(system.active)
-        reaction = _to_full(system.base @ x_new - system.rhs, rep)
-        normal = _to_full(system.normal_force @ x_new, rep)
+        reaction = normal = None
+        if bed_law.needs_reactions:
+            reaction = _to_full(system.base @ x_new - system.rhs, rep)
+            normal = _to_full(system.normal_force @ x_new, rep)
         changed = bed_law.update(x_new, reaction, normal, system.active)
         info.picard_change = (_norm(x_new[:nu] - x_iter[:nu])
                               / max(_norm(x_new[:nu]), 1e-300))
