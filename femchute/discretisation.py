@@ -64,6 +64,14 @@ class StepSystem:
         return self._matrix
 
 
+def _sorted_union(n, *index_arrays) -> np.ndarray:
+    """Sorted distinct values of integer arrays with values in [0, n) (a mask, no sort)."""
+    mask = np.zeros(n, dtype=bool)
+    for a in index_arrays:
+        mask[np.ravel(a)] = True
+    return np.flatnonzero(mask)
+
+
 # 1-D quadratic Lagrange basis on [0, 1] with nodes 0, 1/2, 1, and its derivative
 def _lagrange2(s):
     return np.stack([2.0 * (s - 0.5) * (s - 1.0), -4.0 * s * (s - 1.0), 2.0 * s * (s - 0.5)])
@@ -158,7 +166,8 @@ class TaylorHoodQ2Q1:
 
     def velocity_dofs_of_cells(self, cells) -> np.ndarray:
         """Sorted velocity dofs that touch the given cells."""
-        return np.unique(self._full_u.element_dofs[:, np.asarray(cells, dtype=np.int64)])
+        return _sorted_union(self.n_velocity,
+                             self._full_u.element_dofs[:, np.asarray(cells, dtype=np.int64)])
 
     def cells_containing(self, points: np.ndarray) -> np.ndarray:
         """Cell index e = i nz + j of each point (MeshQuad.init_tensor ordering)."""
@@ -374,7 +383,7 @@ class TaylorHoodQ2Q1:
             rhs[:nu] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=nu)
         active = self._gather_cache.get("active")
         if active is None:
-            active = np.union1d(np.unique(ud), np.unique(pd))
+            active = _sorted_union(n, ud, pd)
             self._gather_cache["active"] = active
         zero = sp.csr_matrix((n, n))
         bed_cells = cells[cells % self.nz == 0]

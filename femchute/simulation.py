@@ -141,8 +141,11 @@ class Simulation:
                                       f"step {self.steps + 1}")
             self.active_dofs = info.active_dofs
             if self.kind == "chute":
-                fixed_u = self.fixed[self.fixed < self.disc.n_velocity]
-                known = np.union1d(self._active_velocity_dofs(), fixed_u)
+                nu = self.disc.n_velocity
+                known = np.zeros(nu, dtype=bool)
+                known[info.active[info.active < nu]] = True
+                known[self.fixed[self.fixed < nu]] = True
+                known = np.flatnonzero(known)
                 x_new, _ = self.disc.extend_velocity(x_new, known)
             self.x = x_new
         if self.kind == "chute":
@@ -172,9 +175,6 @@ class Simulation:
             self.linear_solver)
         self.x = x_new
         return info.solves
-
-    def _active_velocity_dofs(self):
-        return self.disc.velocity_dofs_of_cells(self.active_cells)
 
     # ---------------------------------------------------------------- diagnostics
     def column_depth(self) -> np.ndarray:

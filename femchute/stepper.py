@@ -30,6 +30,7 @@ class StepInfo:
     solves: int = 0
     picard_change: float = 0.0
     active_dofs: int = 0
+    active: np.ndarray | None = None         # the dofs that touch a fluid cell (sorted)
     timings: dict = field(default_factory=lambda: {"assembly": 0.0, "solve": 0.0})
 
 
@@ -51,8 +52,10 @@ def solve_constrained(K, f, active, fixed, values, rep=None, solver="superlu",
         fixed = rep[fixed]
     x = np.zeros(n)
     x[fixed] = values
-    fixed = np.unique(fixed)
-    free = np.setdiff1d(active, fixed, assume_unique=False)
+    is_free = np.zeros(n, dtype=bool)
+    is_free[active] = True
+    is_free[fixed] = False
+    free = np.flatnonzero(is_free)                 # sorted active dofs that are not fixed
     Kf = sp.csr_matrix(K)[free]
     b = f[free] - Kf @ x                 # x holds the fixed values and zeros elsewhere
     x[free] = solve(_columns(Kf, free, n), b, solver, dofs=free if sticky else None)
@@ -116,6 +119,7 @@ def step_sweeps(disc, x_start, x_mass, dt_mass, active_cells, fixed, values, bed
         info.timings["solve"] += t2 - t1
         info.solves += 1
         info.active_dofs = len(system.active)
+        info.active = system.active
         reaction = normal = None
         if bed_law.needs_reactions:
             reaction = _to_full(system.base @ x_new - system.rhs, rep)
