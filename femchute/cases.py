@@ -399,15 +399,20 @@ def _toml_value(v) -> str:
     return str(v)
 
 
+def split_assignment(item: str, what: str = "override", form: str = "section.key=value"):
+    """``"section.key=rest"`` -> ``("section", "key", "rest")``; a CaseError
+    ``"<what> '<item>': must be <form>"`` when it has no ``=`` or no ``section.key``."""
+    lhs, eq, rhs = item.partition("=")
+    lhs = lhs.strip()
+    if not eq or lhs.count(".") != 1 or not all(lhs.split(".")):
+        raise CaseError(f"{what} {item!r}: must be {form}")
+    sec, k = lhs.split(".")
+    return sec, k, rhs
+
+
 def _apply_to_dict(data: dict, overrides: list[str]) -> None:
     for item in overrides:
-        if "=" not in item:
-            raise CaseError(f"override {item!r}: must be section.key=value")
-        lhs, rhs = item.split("=", 1)
-        lhs = lhs.strip()
-        if lhs.count(".") != 1 or not all(lhs.split(".")):
-            raise CaseError(f"override {item!r}: must be section.key=value")
-        sec, k = lhs.split(".")
+        sec, k, rhs = split_assignment(item)
         if sec not in SECTIONS:
             raise CaseError(f"override {item!r}: unknown section [{sec}]"
                             f"{_suggest(sec, SECTIONS)}")

@@ -113,13 +113,18 @@ class Simulation:
     def stable_dt(self) -> float:
         """Δt = min(dt_max, cfl min(dx/max|u|, dz/max|w|)) over the velocity dofs in use."""
         tcfg = self.case.time
-        nu = self.disc.n_velocity
-        u = np.abs(self.x[0:nu:2]).max(initial=0.0)
-        w = np.abs(self.x[1:nu:2]).max(initial=0.0)
-        if self.kind == "chute":
-            u = max(u, float(np.max(self.inflow_velocity(self.injector.strip_centres))))
-        rate = max(u / self.disc.dx, w / self.disc.dz)
+        u_in = (float(np.max(self.inflow_velocity(self.injector.strip_centres)))
+                if self.kind == "chute" else 0.0)
+        rate = self._courant_rate(u_in)
         return min(tcfg.dt_max, tcfg.cfl / rate) if rate > 0 else tcfg.dt_max
+
+    def _courant_rate(self, u_floor: float = 0.0) -> float:
+        """max(max|u|/dx, max|w|/dz) (1/s) over the velocity dofs, with max|u| at least
+        u_floor: Courant number per unit time step."""
+        nu = self.disc.n_velocity
+        u = max(np.abs(self.x[0:nu:2]).max(initial=0.0), u_floor)
+        w = np.abs(self.x[1:nu:2]).max(initial=0.0)
+        return max(u / self.disc.dx, w / self.disc.dz)
 
     def advance(self, dt: float) -> None:
         """One time step of length dt (s)."""
@@ -185,9 +190,11 @@ class Simulation:
             return np.full(self.grid.nx, self.case.geometry.height)
         return self.markers.kernel_depth(self.grid)
 
-    def depth_at(self, xs: float) -> float:
+    def depth_at(self, xs: float, depths: np.ndarray | None = None) -> float:
+        """Flow depth (m) of the grid column holding x = xs, from ``depths`` (the result of
+        :meth:`column_depth`, if already computed) or computed here."""
         i = min(int(xs / self.grid.dx), self.grid.nx - 1)
-        return float(self.column_depth()[i])
+        return float((self.column_depth() if depths is None else depths)[i])
 
     def mass_balance(self) -> dict:
         """Material volumes per unit width (m²): in = exact ∫ inflow flux dt."""
@@ -332,8 +339,7 @@ class Simulation:
         if self.kind != "chute":
             return
         nu = self.disc.n_velocity
-        courant = dt * max(np.abs(self.x[0:nu:2]).max(initial=0.0) / self.disc.dx,
-                           np.abs(self.x[1:nu:2]).max(initial=0.0) / self.disc.dz)
+        courant = dt * self._courant_rate()
         if courant > 1.0:
             raise SimulationError(f"Courant number {courant:.3g} > 1 after step {self.steps} "
                                   f"at t = {self.t:.6g} s (velocity "
@@ -466,9 +472,10 @@ class RunWriter:
     def output(self):
         sim = self.sim
         t0 = time.perf_counter()
-        prof = sim.diagnostics.profiles(sim.x, sim.grid.column_centres(), sim.column_depth())
+        depths = sim.column_depth()
+        prof = sim.diagnostics.profiles(sim.x, sim.grid.column_centres(), depths)
         self.profiles.add(t=sim.t, **prof)
-        st = sim.diagnostics.station_profiles(sim.x, sim.depth_at)
+        st = sim.diagnostics.station_profiles(sim.x, lambda xs: sim.depth_at(xs, depths))
         if len(st["x"]):
             self.stations.add(t=sim.t, **st)
         t1 = time.perf_counter()

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import CaseError, load_case
+from .cases import CaseError, load_case, split_assignment
 
 #: the paper's depth scale H (inflow height of Sec. 4.1), m
 H_REF = 0.15
@@ -158,12 +158,8 @@ def parse_vary(items: list[str]) -> list[tuple[str, list[str]]]:
     """``["section.key=v1,v2", ...]`` -> ``[("section.key", ["v1", "v2"]), ...]``."""
     out = []
     for item in items:
-        if "=" not in item:
-            raise CaseError(f"--vary {item!r}: must be section.key=v1,v2,...")
-        lhs, rhs = item.split("=", 1)
-        lhs = lhs.strip()
-        if lhs.count(".") != 1 or not all(lhs.split(".")):
-            raise CaseError(f"--vary {item!r}: must be section.key=v1,v2,...")
+        sec, k, rhs = split_assignment(item, "--vary", "section.key=v1,v2,...")
+        lhs = f"{sec}.{k}"
         values = [v.strip() for v in rhs.split(",") if v.strip()]
         if not values:
             raise CaseError(f"--vary {item!r}: no values")
