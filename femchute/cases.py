@@ -274,7 +274,10 @@ class Time:
                      "(0.9: the largest that keeps the chute's outputs within their "
                      "discretisation error, bench/courant.py)",
                      check=(lambda v: 0 < v <= 1, "in (0, 1]"))
-    dt_max: float = key(1e-3, unit="s", doc="largest time step", check=POS)
+    dt_max: float = key(None, unit="s", doc="largest time step (default 0.01 s for kind = "
+                        "'chute', the largest that keeps the paper chute's outputs within "
+                        "their discretisation error, bench/courant.py; 0.001 s for the other "
+                        "kinds)", check=POS)
     dt_min: float = key(1e-7, unit="s", doc="a step below this stops the run as failed",
                         check=POS)
     scheme: str = key("backward-euler", doc="time stepper (see `femchute schemes`)",
@@ -321,13 +324,13 @@ class Discretisation:
                       "PARDISO on the chute, whose pattern changes every step, and exact on "
                       "resume; bench/README.md), 'superlu', 'pardiso' (needs pypardiso when "
                       "the case runs)", choices=LINEAR_SOLVERS)
-    surface: str = key(None, doc="free surface seen by the momentum equation: "
-                       "'cut-cell' (the default for kind = 'release'): the height function of "
-                       "the markers, partly filled cells integrated over their fluid part "
-                       "(docs/theory-surface.md); 'whole-cell' (the default for kind = "
-                       "'chute'): every cell holding a marker counts as full (the paper's MAC "
-                       "staircase; cut cells on the chute are experimental, see "
-                       "docs/theory-surface.md)", kinds=("chute", "release"),
+    surface: str = key("cut-cell", doc="free surface seen by the momentum equation: "
+                       "'cut-cell' (the default): the height function of the markers, partly "
+                       "filled cells integrated over their fluid part, the scheme that "
+                       "converges (docs/theory-surface.md, docs/reproduction.md); "
+                       "'whole-cell': every cell holding a marker counts as full, the paper's "
+                       "MAC staircase, kept to reproduce the paper's method "
+                       "(cases/paper/method/)", kinds=("chute", "release"),
                        choices=("cut-cell", "whole-cell"))
     min_cut_fraction: float = key(0.01, doc="cut cells with a smaller fluid fraction are left "
                                   "out (surface = 'cut-cell'; docs/theory-surface.md)",
@@ -497,9 +500,22 @@ def parse_case(data: dict, source: str = "") -> Case:
     for sec, cls in SECTIONS.items():
         if sec != "case" and sec in data:
             built[sec] = _build_section(sec, cls, data[sec])
-    case = Case(source=source, **built)
+    case = _resolve_defaults(Case(source=source, **built))
     _check_consistency(case)
     return case
+
+
+DT_MAX_DEFAULT = {"chute": 0.01}
+"""``time.dt_max`` (s) of a case that leaves it out, by kind; 0.001 s for kinds not listed."""
+
+
+def _resolve_defaults(case: Case) -> Case:
+    """Fill the keys whose default depends on the kind (``time.dt_max``), so that the
+    resolved case a run writes names them."""
+    if case.time.dt_max is not None:
+        return case
+    dt_max = DT_MAX_DEFAULT.get(case.kind, 1e-3)
+    return dataclasses.replace(case, time=dataclasses.replace(case.time, dt_max=dt_max))
 
 
 def _check_required_by_choice(case: Case) -> None:
@@ -562,10 +578,8 @@ def start_from_rest_of(case: Case) -> str:
 
 
 def surface_of(case: Case) -> str:
-    """The free surface a case's momentum equation sees: ``discretisation.surface``, else
-    'cut-cell' for kind = 'release' and 'whole-cell' for the others."""
-    return case.discretisation.surface or ("cut-cell" if case.kind == "release"
-                                           else "whole-cell")
+    """The free surface a case's momentum equation sees (``discretisation.surface``)."""
+    return case.discretisation.surface
 
 
 def _check_paper_law_surface(case: Case) -> None:

@@ -47,8 +47,8 @@ BAD = [
     (["mesh.nx"], "must be section.key=value"),
     (["initial.velocity=1"], "section [initial] is for kind = 'layer'"),
     # the paper's law on cut cells: friction under tension accelerates a thin front
-    (["discretisation.surface='cut-cell'"], "basal.coulomb_model = 'paper' with "
-                                            "discretisation.surface = 'cut-cell'"),
+    (["basal.coulomb_model='paper'"], "basal.coulomb_model = 'paper' with "
+                                      "discretisation.surface = 'cut-cell'"),
 ]
 
 
@@ -166,7 +166,9 @@ def _registered():
 REQUIRES = {"voellmy": ["basal.turbulence_coefficient=500"],
             "mu-i": ["material.mu_s=0.38", "material.delta_mu=0.26", "material.i0=0.3",
                      "material.grain_diameter=0.001"],
-            "pressure-yield": ["material.internal_friction_angle_deg=30"]}
+            "pressure-yield": ["material.internal_friction_angle_deg=30"],
+            # the paper's law runs on the paper's staircase only (the refusal is in BAD)
+            "paper": ["discretisation.surface='whole-cell'"]}
 
 
 def test_every_registered_name_is_accepted():

@@ -22,20 +22,31 @@ COARSE = ROOT / "cases" / "paper" / "coulomb-d25-coarse.toml"
 T = math.sqrt(1.0 / 9.81)
 
 
-def test_pool_at_rest_stays_at_rest_with_hydrostatic_pressure():
-    """ζ = 0, gate closed, a wall at x = L, material seeded to depth d = 0.05 m.
+@pytest.mark.parametrize("surface", ["whole-cell", "cut-cell"])
+def test_pool_at_rest_stays_at_rest_with_hydrostatic_pressure(surface):
+    """ζ = 0, gate closed, a wall at x = L, material seeded to z < 0.047 m (14 marker rows of
+    dz/3: the markers' surface stands at z_s = 0.04667 m, in the 5th row of cells).
 
     u = 0 with p = g (z_top − z) is the exact discrete solution (p is linear, in Q1, and
-    balances gravity cell by cell), where z_top is the top of the fluid cells (the FE region;
-    the free-surface condition holds there, up to dz above the markers: the MAC method's
-    first-order surface position).  So the spurious velocities are round-off: bound 1e-10 m/s
-    (|g| Δt times the solver's relative accuracy 1e-8, times 100 steps, with margin)."""
+    balances gravity cell by cell), where z_top is the top of the fluid region: on whole
+    cells the top of the fluid cells (the free-surface condition holds there, up to dz above
+    the markers: the MAC method's first-order surface position); on cut cells the markers'
+    surface z_s itself.  A cut-cell surface stands at least at the gate opening h_in at
+    x = 0 (the silo fills it), so the gate is put at z_s there: a higher gate would be a
+    real step in the surface, and drive a real flow.  So the spurious velocities are
+    round-off: bound 1e-10 m/s (|g| Δt times the solver's relative accuracy 1e-8, times 100
+    steps, with margin)."""
+    k, dz = 3, 0.01
+    z_s = 14 * dz / k
+    h_in = z_s if surface == "cut-cell" else 0.05
     case = load_case(COARSE, ["geometry.inclination_deg=0.0", "basal.law='no-slip'",
                               "mesh.nx=20", "mesh.nz=10", "geometry.length=0.4",
-                              "geometry.height=0.1", "inflow.height=0.05",
-                              "output.stations=[0.2]"])
+                              "geometry.height=0.1", f"inflow.height={h_in!r}",
+                              "output.stations=[0.2]", f"mesh.markers_per_cell={k}",
+                              f"discretisation.surface='{surface}'"])
     sim = build(case)
-    grid, k = sim.grid, case.mesh.markers_per_cell
+    grid = sim.grid
+    assert grid.dz == pytest.approx(dz)
     depth = 0.047                               # cuts the 5th row of cells (dz = 0.01)
     sim.surface.markers = MarkerSet.seed(grid, k, lambda x, z: z < depth)
     sim.surface.injector = Injector(grid, k, case.inflow.height, lambda z: 0.0 * z)
@@ -50,7 +61,7 @@ def test_pool_at_rest_stays_at_rest_with_hydrostatic_pressure():
     nu = sim.disc.n_velocity
     assert np.max(np.abs(sim.x[:nu])) < 1e-10
     assert np.max(np.abs(sim.markers.positions - start)) < 1e-10
-    z_top = math.ceil(depth / grid.dz) * grid.dz
+    z_top = math.ceil(depth / grid.dz) * grid.dz if surface == "whole-cell" else z_s
     z = np.linspace(0.0, z_top, 11)
     pts = np.column_stack([np.full_like(z, 0.2), z])
     np.testing.assert_allclose(sim.disc.pressure_at(sim.x, pts), 9.81 * (z_top - z),
