@@ -98,15 +98,17 @@ class CaseError(ValueError):
 _REQUIRED = object()
 
 
-def key(default=_REQUIRED, *, unit="", doc="", kinds=KINDS, choices=None, check=None):
+def key(default=_REQUIRED, *, unit="", doc="", kinds=KINDS, choices=None, check=None,
+        items=float):
     """Declare a case key: default (or required), unit, meaning, kinds and validation.
 
     ``choices`` is a tuple of the allowed values or a :class:`Registered` lookup.  ``check``
     is ``(predicate, text)``: the value is accepted when ``predicate(value)`` holds,
-    otherwise the error says the key ``must be <text>``.
+    otherwise the error says the key ``must be <text>``.  ``items``: the type of the entries
+    of a list key (float: numbers, int: integers).
     """
     meta = dict(unit=unit, doc=doc, kinds=tuple(kinds), choices=choices, check=check,
-                required=default is _REQUIRED)
+                required=default is _REQUIRED, items=items)
     if default is _REQUIRED:
         return field(metadata=meta)
     if isinstance(default, list):
@@ -257,13 +259,47 @@ class Initial:
                        "'column')", kinds=("release",), check=POS)
 
 
+def _all_positive(v):
+    return all(c > 0 for c in v)
+
+
+def _ratios_ok(v):
+    return all(1e-3 <= r <= 1e3 for r in v)
+
+
+def _grading_doc(axis: str, extent: str) -> tuple[str, str, str]:
+    n = "mesh.n" + axis
+    return (f"interior breakpoints of the {axis}-grading, increasing inside (0, {extent}): "
+            f"they split [0, {extent}] into len + 1 segments (unset: one segment; "
+            "docs/theory-fem.md, \"Graded meshes\")",
+            f"cells in each segment of mesh.{axis}_breaks, summing to {n} (required with "
+            f"mesh.{axis}_breaks; unset: all {n} cells in one segment)",
+            f"geometric ratio of each segment: the cell size grows by this factor from the "
+            f"segment's start to its end (cell k of n is ratio^(1/n) times cell k - 1; the map "
+            f"does not depend on n, so refining keeps the grading); unset: 1 (uniform) in every "
+            f"segment.  With {n} and no other grading key a single ratio grades the whole axis")
+
+
+_XB, _XC, _XR = _grading_doc("x", "geometry.length")
+_ZB, _ZC, _ZR = _grading_doc("z", "geometry.height")
+
+
 @dataclass(frozen=True)
 class Mesh:
-    """Structured quad mesh of [0, length] x [0, height]."""
-    nx: int = key(doc="cells along x", check=POS)
-    nz: int = key(doc="cells along z", check=POS)
-    markers_per_cell: int = key(3, doc="k: markers are seeded k x k per cell (chute, release)",
+    """Structured quad mesh of [0, length] x [0, height], uniform or tensor-product graded."""
+    nx: int = key(doc="cells along x (in all, on a graded mesh)", check=POS)
+    nz: int = key(doc="cells along z (in all, on a graded mesh)", check=POS)
+    markers_per_cell: int = key(3, doc="k: markers are seeded k x k per cell (chute, "
+                                "release); on a graded mesh k x k per cell of the smallest "
+                                "width and height, on the uniform lattice of that spacing "
+                                "(more markers in the larger cells, all of one area)",
                                 kinds=("chute", "release"), check=POS)
+    x_breaks: list = key(None, unit="m", doc=_XB)
+    x_cells: list = key(None, doc=_XC, items=int, check=(_all_positive, "a list of integers > 0"))
+    x_ratios: list = key(None, doc=_XR, check=(_ratios_ok, "a list of numbers in [0.001, 1000]"))
+    z_breaks: list = key(None, unit="m", doc=_ZB)
+    z_cells: list = key(None, doc=_ZC, items=int, check=(_all_positive, "a list of integers > 0"))
+    z_ratios: list = key(None, doc=_ZR, check=(_ratios_ok, "a list of numbers in [0.001, 1000]"))
 
 
 @dataclass(frozen=True)
@@ -432,10 +468,15 @@ def _coerce(section: str, f, value):
     elif tp is list:
         if not isinstance(value, list):
             raise CaseError(f"{where} = {value!r}: must be {_type_name(tp)}")
-        for v in value:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise CaseError(f"{where} = {value!r}: must be a list of numbers")
-        value = [float(v) for v in value]
+        if f.metadata.get("items") is int:
+            if any(isinstance(v, bool) or not isinstance(v, int) for v in value):
+                raise CaseError(f"{where} = {value!r}: must be a list of integers")
+        else:
+            for v in value:
+                if (isinstance(v, bool) or not isinstance(v, (int, float))
+                        or not math.isfinite(v)):
+                    raise CaseError(f"{where} = {value!r}: must be a list of numbers")
+            value = [float(v) for v in value]
     meta = f.metadata
     if meta["choices"] is not None:
         choices = tuple(meta["choices"])
@@ -542,6 +583,7 @@ def _check_consistency(case: Case) -> None:
                         "cells in all")
     if m.markers_per_cell > 20:
         raise CaseError(f"mesh.markers_per_cell = {m.markers_per_cell}: at most 20")
+    _check_grading(case)
     if case.time.stop_kinetic_energy is not None and case.kind != "release":
         raise CaseError(f"time.stop_kinetic_energy is for kind = 'release', not kind = "
                         f"'{case.kind}'")
@@ -554,6 +596,49 @@ def _check_consistency(case: Case) -> None:
         raise CaseError(f"discretisation.overhang = {case.discretisation.overhang!r} is for "
                         "discretisation.surface = 'cut-cell' (whole cells already count every "
                         "cell holding a marker as full)")
+
+
+def _check_grading(case: Case) -> None:
+    """The grading keys of each axis: breakpoints increasing inside the domain, one cell
+    count (summing to nx or nz) and one ratio per segment; a graded mesh only with an element
+    pair that supports one (``supports_graded``)."""
+    m, g = case.mesh, case.geometry
+    graded = False
+    for axis, extent, ename, n in (("x", g.length, "geometry.length", m.nx),
+                                   ("z", g.height, "geometry.height", m.nz)):
+        breaks = getattr(m, f"{axis}_breaks")
+        cells = getattr(m, f"{axis}_cells")
+        ratios = getattr(m, f"{axis}_ratios")
+        nseg = len(breaks or []) + 1
+        if breaks:
+            if not all(0.0 < b < extent for b in breaks) or any(
+                    b1 <= b0 for b0, b1 in zip(breaks, breaks[1:])):
+                raise CaseError(f"mesh.{axis}_breaks = {_toml_value(breaks)}: must be increasing "
+                                f"and inside (0, {ename} = {extent})")
+            if cells is None:
+                raise CaseError(f"missing required key mesh.{axis}_cells (mesh.{axis}_breaks "
+                                f"makes {nseg} segments)")
+        if cells is not None:
+            if len(cells) != nseg:
+                raise CaseError(f"mesh.{axis}_cells = {_toml_value(cells)}: must have {nseg} "
+                                f"entries, one per segment of mesh.{axis}_breaks")
+            if sum(cells) != n:
+                raise CaseError(f"mesh.{axis}_cells = {_toml_value(cells)}: must sum to "
+                                f"mesh.n{axis} = {n}")
+        if ratios is not None and len(ratios) != nseg:
+            raise CaseError(f"mesh.{axis}_ratios = {_toml_value(ratios)}: must have {nseg} "
+                            f"entries, one per segment" + (f" of mesh.{axis}_breaks" if breaks
+                                                           else ""))
+        graded = graded or bool(breaks) or any(r != 1.0 for r in ratios or [])
+    if not graded:
+        return
+    from .discretisation import get_scheme, schemes
+    scheme = case.discretisation.scheme
+    if not getattr(get_scheme(scheme), "supports_graded", False):
+        able = [n for n, c in schemes().items() if getattr(c, "supports_graded", False)]
+        raise CaseError(f"discretisation.scheme = {scheme!r} does not support a graded mesh "
+                        "(mesh.x_breaks, x_ratios, z_breaks, z_ratios): use a uniform mesh"
+                        + (" or " + ", ".join(repr(n) for n in able) if able else ""))
 
 
 def start_from_rest_of(case: Case) -> str:

@@ -80,6 +80,8 @@ class Discretisation(ABC):
     name: str
     expected_rates: dict[str, float]
     intorder: int
+    #: whether the pair runs on a tensor-product graded grid (``xs``, ``zs`` given)
+    supports_graded: bool = False
 
     length: float
     height: float
