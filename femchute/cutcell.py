@@ -76,19 +76,28 @@ class FluidRegion:
 
 
 def surface_heights(h_centres: np.ndarray, inlet_height: float = 0.0,
-                    periodic: bool = False) -> np.ndarray:
+                    periodic: bool = False, widths=None) -> np.ndarray:
     """η at x = 0, x_c0, x_1, x_c1, ..., x_L: (2 nx + 1,) values, the centre depths and the
     mean of neighbouring centres at interior cell edges, flat at the ends; at x = 0 at least
     ``inlet_height`` once the first column holds material (m: the silo fills the gate
     opening, where the inflow is prescribed; before the first markers enter there is no fluid
-    region, as with whole cells)."""
+    region, as with whole cells).  ``widths`` (nx,): the column widths of a graded grid, on
+    which an edge takes the linear interpolation between its two centres instead of the mean."""
     h = np.asarray(h_centres, dtype=float)
     eta = np.empty(2 * len(h) + 1)
     eta[1::2] = h
-    eta[2:-1:2] = 0.5 * (h[:-1] + h[1:])
+    if widths is None:
+        eta[2:-1:2] = 0.5 * (h[:-1] + h[1:])
+    else:
+        wl, wr = widths[:-1], widths[1:]
+        eta[2:-1:2] = (h[:-1] * wr + h[1:] * wl) / (wl + wr)
     eta[0], eta[-1] = (max(h[0], inlet_height) if h[0] > 0 else 0.0), h[-1]
     if periodic:                    # x = 0 and x = L are one edge between the end columns
-        eta[0] = eta[-1] = 0.5 * (h[0] + h[-1])
+        if widths is None:
+            eta[0] = eta[-1] = 0.5 * (h[0] + h[-1])
+        else:
+            eta[0] = eta[-1] = ((h[0] * widths[-1] + h[-1] * widths[0])
+                                / (widths[0] + widths[-1]))
     return eta
 
 
@@ -143,7 +152,7 @@ def multivalued_columns(marker_fraction: np.ndarray) -> np.ndarray:
 
 def fluid_region(h_centres, nx: int, nz: int, dx: float, dz: float,
                  min_fraction: float, inlet_height: float = 0.0,
-                 periodic: bool = False, marker_fraction=None) -> FluidRegion:
+                 periodic: bool = False, marker_fraction=None, lines=None) -> FluidRegion:
     """The full and cut cells below the surface through the column depths ``h_centres``
     (m, one per column) and the quadrature of the cut ones (see the module docstring).
 
@@ -151,29 +160,44 @@ def fluid_region(h_centres, nx: int, nz: int, dx: float, dz: float,
     multi-valued columns (:func:`multivalued_columns`) take the markers' fraction instead of
     the height function: a cell with φ ≥ 1 is full, one with ``min_fraction`` ≤ φ < 1 is
     integrated as a whole cell with its weights times φ (its bed edge too), the others are
-    left out (docs/theory-surface.md, "Multi-valued columns")."""
-    eta = surface_heights(h_centres, inlet_height, periodic)
+    left out (docs/theory-surface.md, "Multi-valued columns").
+
+    ``lines`` = (xs, zs): the grid lines of a graded grid (dx, dz are then unused): every
+    cell's rule is scaled by its own Δx_i, Δz_j, and the surface between column centres is
+    interpolated linearly in x (:func:`surface_heights`)."""
+    if lines is not None:
+        xs, zs = (np.asarray(v, dtype=float) for v in lines)
+        hx, hz = np.diff(xs), np.diff(zs)
+        zb, top = zs[:-1], zs[-1] + hz[-1]
+    else:
+        hx = hz = None
+        zb = np.arange(nz) * dz                                            # cell bottoms
+        top = None
+    eta = surface_heights(h_centres, inlet_height, periodic, widths=hx)
     i = np.arange(nx)
     ends = np.column_stack([eta[2 * i], eta[2 * i + 1], eta[2 * i + 2]])   # (nx, 3)
     lo, hi = ends.min(axis=1), ends.max(axis=1)
-    zb = np.arange(nz) * dz                                                # cell bottoms
-    full = lo[:, None] >= zb[None, :] + dz * (1 - 1e-12)                    # (nx, nz)
-    touched = hi[:, None] > zb[None, :] + 1e-12 * dz
+    rows = dz if hz is None else hz[None, :]                               # row heights
+    full = lo[:, None] >= zb[None, :] + rows * (1 - 1e-12)                  # (nx, nz)
+    touched = hi[:, None] > zb[None, :] + 1e-12 * rows
     scale_of = np.ones((nx, nz))
     if marker_fraction is not None:
         phi = np.asarray(marker_fraction, dtype=float)
         multi = multivalued_columns(phi)
         full[multi] = phi[multi] >= 1.0
         touched[multi] = phi[multi] > 0.0
-        ends[multi] = zb[-1] + 2 * dz                   # whole-cell rule in these columns
+        # whole-cell rule in these columns
+        ends[multi] = zb[-1] + 2 * dz if top is None else top
         scale_of[multi] = np.minimum(phi[multi], 1.0)
     cut = touched & ~full
     ci, cj = np.nonzero(cut)
+    if hx is not None:
+        dx, dz = hx[ci][:, None], hz[cj][:, None]
     tau = (ends[ci] - zb[cj][:, None]) / dz
     s, t, w, bs, bw = _cut_rule(tau, dx, dz)
     scale = scale_of[ci, cj]
     w, bw = w * scale[:, None], bw * scale[:, None]
-    fraction = w.sum(axis=1) / (dx * dz)
+    fraction = w.sum(axis=1) / (dx * dz) if hx is None else w.sum(axis=1) / (dx * dz)[:, 0]
     keep = fraction >= min_fraction
     ci, cj, s, t, w, fraction = ci[keep], cj[keep], s[keep], t[keep], w[keep], fraction[keep]
     bs, bw, tau, scale = bs[keep], bw[keep], tau[keep], scale[keep]

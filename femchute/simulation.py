@@ -75,6 +75,10 @@ class Simulation:
             raise CaseError(str(exc).strip("'\"")) from None
         self.linear_solver = LinearSolver(self.solver)
         periodic = self.kind == "layer" or (self.kind == "release" and g.sides == "periodic")
+        from .grading import is_graded
+        if is_graded(case):
+            raise CaseError("a graded mesh is not yet supported by runs (only by the "
+                            "discretisation)")
         self.disc = scheme_cls(g.length, g.height, mesh.nx, mesh.nz, periodic_x=periodic)
         self.bed = make_bed_law(self.disc, case.basal, gravity=g.gravity)
         self.grid = OverlayGrid(g.length, g.height, mesh.nx, mesh.nz)

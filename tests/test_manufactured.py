@@ -64,8 +64,21 @@ def _bc(f, x, z):
     return np.broadcast_to(f(x, z), np.shape(x)).astype(float)
 
 
-def solve_manufactured(scheme_name, n, c_f=C_F, exact_bed_pressure=False):
-    disc = get_scheme(scheme_name)(1.0, 1.0, n, n)
+def graded_lines(n):
+    """Grid lines of the graded family of the graded-mesh rates: x split at 0.4 into halves
+    graded towards the breakpoint (ratios 0.3 and 3: cells there 3.3x smaller than at the
+    ends), z graded towards the bed (ratio 4); one fixed map for every n (femchute.grading)."""
+    from femchute.grading import grid_lines
+    return (grid_lines(1.0, n, [0.4], [n // 2, n - n // 2], [0.3, 3.0]),
+            grid_lines(1.0, n, None, None, [4.0]))
+
+
+def solve_manufactured(scheme_name, n, c_f=C_F, exact_bed_pressure=False, graded=False):
+    if graded:
+        xs, zs = graded_lines(n)
+        disc = get_scheme(scheme_name)(1.0, 1.0, n, n, xs=xs, zs=zs)
+    else:
+        disc = get_scheme(scheme_name)(1.0, 1.0, n, n)
     x_adv = disc.interpolate(velocity=lambda x, z: (1 + z, x))
     zero = np.zeros(disc.n_dofs)
     ex = EX if c_f == C_F else _exact(c_f)
@@ -167,3 +180,43 @@ def test_coulomb_rate_loss_comes_from_the_pressure_trace():
     rates = _rates("taylor-hood-q2q1", c_f=C_F, exact_bed_pressure=True)
     slope, e = rates["velocity_L2"]
     assert abs(slope - 3.0) < 0.15, (slope, e)
+
+
+# On the graded family (graded_lines) the cells are still rectangles, affine images of the
+# reference square, on which the Q2-Q1 interpolation and inf-sup estimates hold with constants
+# independent of the cell as long as its aspect stays bounded (here <= 4.4): the rates are
+# those of the uniform grid, in h = 1/n (the cell size of the map's parameter).  The coarsest
+# level is pre-asymptotic (the segment x < 0.4 holds 2 cells): measured pair rates of the
+# velocity L2 error 2.70, 2.91, 2.98 (H1 1.85, 1.96, 1.99; pressure 1.96, 2.01, 2.01), the
+# deficit shrinking ~3.5x per halving.  So the test reads the rate of the two finest levels,
+# within 0.1 of its limit: three times the measured deficit 0.025 of that pair, and a tenth of
+# what a lost order would leave.  No absolute bound (the constants differ from the uniform
+# grid's and are not what is tested).
+RATE_TOL = 0.1
+
+
+def _finest_pair_rate(e):
+    return np.log2(e[-2] / e[-1])
+
+
+def test_rates_on_a_graded_mesh_without_bed_friction():
+    rates = _rates("taylor-hood-q2q1", c_f=0.0, graded=True)
+    for key, expected in get_scheme("taylor-hood-q2q1").expected_rates.items():
+        _, e = rates[key]
+        assert abs(_finest_pair_rate(e) - expected) < RATE_TOL, (key, e)
+
+
+def test_rates_on_a_graded_mesh_with_the_coulomb_term():
+    """As on the uniform grid, the pressure trace in the bed term limits the velocity L2
+    rate to 2 (module docstring: on meshes 4..32 its pair rates lie between 2 and 3); with the
+    exact bed pressure it is 3 again."""
+    rates = _rates("taylor-hood-q2q1", c_f=C_F, graded=True)
+    for key, expected in get_scheme("taylor-hood-q2q1").expected_rates.items():
+        _, e = rates[key]
+        if key == "velocity_L2":
+            assert 2.0 - RATE_TOL < _finest_pair_rate(e) < expected + RATE_TOL, (key, e)
+        else:
+            assert abs(_finest_pair_rate(e) - expected) < RATE_TOL, (key, e)
+    _, e = _rates("taylor-hood-q2q1", c_f=C_F, exact_bed_pressure=True,
+                  graded=True)["velocity_L2"]
+    assert abs(_finest_pair_rate(e) - 3.0) < RATE_TOL, e

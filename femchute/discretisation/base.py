@@ -44,8 +44,10 @@ schemes = SCHEMES.all
 class Discretisation(ABC):
     """An element pair on the structured nx × nz grid of [0, length] × [0, height].
 
-    Construct with ``cls(length, height, nx, nz, periodic_x=False)`` (``periodic_x``: the
-    dofs at x = length are identified with those at x = 0, for layer cases).  Subclasses
+    Construct with ``cls(length, height, nx, nz, periodic_x=False, xs=None, zs=None)``
+    (``periodic_x``: the dofs at x = length are identified with those at x = 0, for layer
+    cases; ``xs``, ``zs``: the grid lines of a graded grid, None for equal spacing, accepted
+    by pairs with ``supports_graded`` only).  Subclasses
     implement the abstract methods and set the instance attributes below; the base
     constructor sets the grid geometry.  The attributes (class attributes first):
 
@@ -60,8 +62,15 @@ class Discretisation(ABC):
         Domain size L × H_dom (m).
     nx, nz
         Number of grid cells along x and z.
+    graded
+        Whether the grid lines were given (``xs``, ``zs``: a tensor-product graded grid,
+        docs/theory-fem.md, "Graded meshes") rather than equally spaced.
+    x_lines, z_lines
+        The nx + 1 and nz + 1 grid lines (m); hx, hz their spacings (the column widths and
+        row heights).
     dx, dz
-        Cell size (m): length / nx, height / nz.
+        Cell size (m): length / nx, height / nz; on a graded grid the smallest column width
+        and row height.
     periodic
         Whether the dofs at x = length are identified with those at x = 0.
     ncells
@@ -100,10 +109,28 @@ class Discretisation(ABC):
     bed_facets: np.ndarray
 
     def __init__(self, length: float, height: float, nx: int, nz: int,
-                 periodic_x: bool = False):
+                 periodic_x: bool = False, xs=None, zs=None):
         self.length, self.height, self.nx, self.nz = float(length), float(height), nx, nz
-        self.dx, self.dz = self.length / nx, self.height / nz
         self.periodic = periodic_x
+        self.graded = xs is not None or zs is not None
+        if self.graded and not self.supports_graded:
+            raise ValueError(f"{type(self).__name__} does not support a graded mesh")
+        self.x_lines = (np.linspace(0.0, self.length, nx + 1) if xs is None
+                        else np.asarray(xs, dtype=float))
+        self.z_lines = (np.linspace(0.0, self.height, nz + 1) if zs is None
+                        else np.asarray(zs, dtype=float))
+        if len(self.x_lines) != nx + 1 or len(self.z_lines) != nz + 1:
+            raise ValueError("xs and zs must hold nx + 1 and nz + 1 grid lines")
+        self.hx, self.hz = np.diff(self.x_lines), np.diff(self.z_lines)
+        if self.graded:
+            self.dx, self.dz = float(self.hx.min()), float(self.hz.min())
+        else:
+            self.dx, self.dz = self.length / nx, self.height / nz
+
+    def cell_sizes(self, cells) -> tuple[np.ndarray, np.ndarray]:
+        """(Δx, Δz) (m) of the grid cells ``cells`` (arrays of their shape)."""
+        cells = np.asarray(cells, dtype=np.int64)
+        return self.hx[cells // self.nz], self.hz[cells % self.nz]
 
     # ------------------------------------------------------------------- assembly
     @abstractmethod

@@ -12,8 +12,9 @@ A step on a :class:`~femchute.cutcell.FluidRegion` with cut cells is assembled a
   friction and drag as on whole cells);
 * the CutFEM ghost penalty on the faces of the cut cells' mesh elements:
   γ Σ_F Σ_k (ν_F h^{2k−1} + h^{2k+1}/Δt) ∫_F [∂ⁿᵏu]·[∂ⁿᵏv] ds for k = 1, 2 (h the element's
-  height over the face, Δx Δz/|F| on the structured grid), which vanishes on fields that are
-  one polynomial across the face (docs/theory-surface.md, "Cut cells").
+  height over the face, Δx Δz/|F| on the structured grid, the mean of the two cells' heights
+  on a graded one), which vanishes on fields that are one polynomial across the face
+  (docs/theory-surface.md, "Cut cells").
 
 The second normal derivative is the difference of first normal derivatives at the face and at
 a point ½ h inside the element along the normal: exact for the shipped elements, whose first
@@ -67,6 +68,9 @@ def basis_at(disc, elems, xg):
 def _global_points(disc, cells, s, t):
     """(2, m, nq) coordinates of the local cell coordinates s, t (m, nq) of grid cells."""
     i, j = cells // disc.nz, cells % disc.nz
+    if disc.graded:
+        return np.stack([disc.x_lines[i][:, None] + s * disc.hx[i][:, None],
+                         disc.z_lines[j][:, None] + t * disc.hz[j][:, None]])
     return np.stack([(i[:, None] + s) * disc.dx, (j[:, None] + t) * disc.dz])
 
 
@@ -107,7 +111,7 @@ def _group_terms(disc, group, x_adv, x_old, inv_dt, gravity, visc):
         rows=[_rows(ud, ud), _rows(ud, pd), _rows(pd, ud)],
         cols=[_cols(ud, ud), _cols(ud, pd), _cols(pd, ud)],
         vals=[Ae.ravel(), De.transpose(0, 2, 1).ravel(), De.ravel()],
-        rhs=(ud.T.ravel(), fe.ravel()), elems=elems, ud=ud, pd=pd, area=area,
+        rhs=(ud.T.ravel(), fe.ravel()), elems=elems, cells=cells, ud=ud, pd=pd, area=area,
         nu_mean=np.sum(nu_q * w, axis=1) / np.maximum(area, 1e-300))
 
 
@@ -174,6 +178,12 @@ def _normal_derivatives(disc, elems, xq, normal, inward):
     return d1, (d1_in - d1) / inward[:, None, None, None]
 
 
+def _element_areas(disc, elems):
+    """Areas (m²) of mesh elements (the rectangles of a quad grid)."""
+    hx, hz = disc.cell_sizes(elems)
+    return hx * hz
+
+
 def ghost_penalty(disc, cut_elems, active_elems, nu_of, inv_dt, n):
     """The ghost-penalty matrix (module docstring) on the faces of ``cut_elems``; ``nu_of``
     (n_elements,) the mean ν_eff of the cut elements' fluid parts, NaN elsewhere."""
@@ -189,7 +199,10 @@ def ghost_penalty(disc, cut_elems, active_elems, nu_of, inv_dt, n):
     gp, gw = np.polynomial.legendre.leggauss(3)
     gp, gw = 0.5 * (gp + 1), 0.5 * gw
     xq = p0[:, :, None] + (p1 - p0)[:, :, None] * gp
-    h = disc.dx * disc.dz / length
+    if disc.graded:         # quads of a graded grid: the mean of the two heights over the face
+        h = 0.5 * (_element_areas(disc, A) + _element_areas(disc, B)) / length
+    else:
+        h = disc.dx * disc.dz / length
     dA1, dA2 = _normal_derivatives(disc, A, xq, normal, -0.5 * h)
     dB1, dB2 = _normal_derivatives(disc, B, xq, normal, 0.5 * h)
     nA, nB = nu_of[A], nu_of[B]
@@ -267,7 +280,9 @@ def assemble_cut(disc, region, x_adv, x_old, dt, gravity, viscosity_of, friction
     for g in groups:
         wet = g["area"] > 0.0
         nu_of[g["elems"][wet]] = g["nu_mean"][wet]
-        kept = g["area"] >= floor * disc.dx * disc.dz / disc._elements_per_cell
+        cell_area = (np.prod(disc.cell_sizes(g["cells"]), axis=0) if disc.graded
+                     else disc.dx * disc.dz)
+        kept = g["area"] >= floor * cell_area / disc._elements_per_cell
         active += [g["ud"], g["pd"][:, kept]]
     cut_elems = np.concatenate([g["elems"] for g in groups])
     base = base + ghost_penalty(disc, cut_elems, disc._mesh_elements(cells), nu_of, inv_dt, n)

@@ -70,15 +70,16 @@ class StructuredLattice(Discretisation):
 
     Lattices: ``_q2[I, J]`` is the scalar velocity node at (I dx/2, J dz/2) (its dofs are
     2 k and 2 k + 1); ``_q1[I, J]`` the pressure node at (I dx, J dz) (pressure dof
-    n_velocity + k).
+    n_velocity + k); on a graded grid the grid lines and their midpoints take the place of
+    I dx/2, J dz/2.
     """
 
     intorder = 4
 
     def __init__(self, length: float, height: float, nx: int, nz: int,
-                 periodic_x: bool = False):
-        super().__init__(length, height, nx, nz, periodic_x)
-        xs, zs = np.linspace(0.0, length, nx + 1), np.linspace(0.0, height, nz + 1)
+                 periodic_x: bool = False, xs=None, zs=None):
+        super().__init__(length, height, nx, nz, periodic_x, xs, zs)
+        xs, zs = self.x_lines, self.z_lines
         self.mesh = self._make_mesh(xs, zs)
         self._grid = self._overlay_grid(xs, zs)             # the overlay/output grid
         self.velocity_element, self.pressure_element = self._make_elements()
@@ -93,8 +94,12 @@ class StructuredLattice(Discretisation):
         loc = self._full_u.doflocs
         assert np.allclose(loc[:, ::2], loc[:, 1::2])       # components interleave
         loc = loc[:, ::2]
-        I = np.rint(loc[0] / (0.5 * self.dx)).astype(int)
-        J = np.rint(loc[1] / (0.5 * self.dz)).astype(int)
+        if self.graded:
+            I = _nearest(_with_midpoints(xs), loc[0])
+            J = _nearest(_with_midpoints(zs), loc[1])
+        else:
+            I = np.rint(loc[0] / (0.5 * self.dx)).astype(int)
+            J = np.rint(loc[1] / (0.5 * self.dz)).astype(int)
         self._q2 = np.full((2 * nx + 1, 2 * nz + 1), -1, dtype=np.int64)
         self._q2[I, J] = np.arange(loc.shape[1])
         assert (self._q2 >= 0).all() and loc.shape[1] == self._q2.size
@@ -122,8 +127,11 @@ class StructuredLattice(Discretisation):
     def _setup_pressure(self):
         """Pressure node lattice ``_q1`` for vertex-based (continuous) pressures."""
         ploc = self._pressure_locs
-        Ip = np.rint(ploc[0] / self.dx).astype(int)
-        Jp = np.rint(ploc[1] / self.dz).astype(int)
+        if self.graded:
+            Ip, Jp = _nearest(self.x_lines, ploc[0]), _nearest(self.z_lines, ploc[1])
+        else:
+            Ip = np.rint(ploc[0] / self.dx).astype(int)
+            Jp = np.rint(ploc[1] / self.dz).astype(int)
         self._q1 = np.full((self.nx + 1, self.nz + 1), -1, dtype=np.int64)
         self._q1[Ip, Jp] = np.arange(ploc.shape[1])
         assert (self._q1 >= 0).all()
@@ -171,6 +179,13 @@ class StructuredLattice(Discretisation):
     def _locate(self, points):
         """Cell (i, j) of each point (clamped to the grid) and local coordinates s, t."""
         pts = np.asarray(points, dtype=float)
+        if self.graded:         # a search per axis (points outside: the end cells, extended)
+            i = np.clip(np.searchsorted(self.x_lines, pts[:, 0], side="right") - 1,
+                        0, self.nx - 1)
+            j = np.clip(np.searchsorted(self.z_lines, pts[:, 1], side="right") - 1,
+                        0, self.nz - 1)
+            return (i, j, (pts[:, 0] - self.x_lines[i]) / self.hx[i],
+                    (pts[:, 1] - self.z_lines[j]) / self.hz[j])
         sx, sz = pts[:, 0] / self.dx, pts[:, 1] / self.dz
         i = np.clip(np.floor(sx).astype(np.int64), 0, self.nx - 1)
         j = np.clip(np.floor(sz).astype(np.int64), 0, self.nz - 1)
@@ -413,6 +428,21 @@ class StructuredLattice(Discretisation):
                 "pressure_L2": np.sqrt(ep.assemble(qb, ph=pq))}
 
 
+def _with_midpoints(lines):
+    """Grid lines and their midpoints, in order: the 2 n + 1 Q2 node coordinates of an axis."""
+    out = np.empty(2 * len(lines) - 1)
+    out[::2] = lines
+    out[1::2] = 0.5 * (lines[:-1] + lines[1:])
+    return out
+
+
+def _nearest(sorted_values, x):
+    """Index of the nearest entry of ``sorted_values`` to each x."""
+    k = np.clip(np.searchsorted(sorted_values, x), 1, len(sorted_values) - 1)
+    left = (x - sorted_values[k - 1]) < (sorted_values[k] - x)
+    return np.where(left, k - 1, k).astype(np.int64)
+
+
 # 1-D quadratic Lagrange basis on [0, 1] with nodes 0, 1/2, 1, and its derivative
 def _lagrange2(s):
     return np.stack([2.0 * (s - 0.5) * (s - 1.0), -4.0 * s * (s - 1.0), 2.0 * s * (s - 0.5)])
@@ -464,7 +494,10 @@ class Q2Lattice(StructuredLattice):
         """(n, 2, 2) velocity gradient, [:, a, b] = ∂u_a/∂x_b (1/s), x_b in (x, z)."""
         i, j, s, t = self._locate(points)
         ls, lt = _lagrange2(s), _lagrange2(t)
-        ds, dt_ = _lagrange2_d(s) / self.dx, _lagrange2_d(t) / self.dz
+        if self.graded:
+            ds, dt_ = _lagrange2_d(s) / self.hx[i], _lagrange2_d(t) / self.hz[j]
+        else:
+            ds, dt_ = _lagrange2_d(s) / self.dx, _lagrange2_d(t) / self.dz
         out = np.empty((len(i), 2, 2))
         for comp in (0, 1):
             vals = self._q2_values(x, comp, i, j)

@@ -39,10 +39,11 @@ class TaylorHoodQ2Q1(Q2Lattice):
     name = "taylor-hood-q2q1"
     expected_rates = {"velocity_L2": 3.0, "velocity_H1": 2.0, "pressure_L2": 2.0}
     intorder = 4
+    supports_graded = True
 
     def __init__(self, length: float, height: float, nx: int, nz: int,
-                 periodic_x: bool = False):
-        super().__init__(length, height, nx, nz, periodic_x)
+                 periodic_x: bool = False, xs=None, zs=None):
+        super().__init__(length, height, nx, nz, periodic_x, xs, zs)
         self._gather_cache: dict = {}
 
     def _pressure_element(self):
@@ -87,6 +88,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
             load=np.einsum("icq,q->ci", Phi, w),                                # (2, 18)
             udofs=ub.element_dofs, pdofs=pb.element_dofs,
         )
+        if self.graded:
+            ref.update(self._graded_reference(dPhi, Psi, w))
         cell0_bed = self.bed_facets[self.mesh.f2t[0, self.bed_facets] == 0]
         fb = FacetBasis(self.mesh, self.velocity_element, facets=cell0_bed,
                         intorder=self.intorder)
@@ -101,6 +104,32 @@ class TaylorHoodQ2Q1(Q2Lattice):
         )
         self._ref = ref
         return ref
+
+    def _graded_reference(self, dPhi, Psi, w):
+        """The parts of cell 0's matrices that scale differently with a cell's size
+        (docs/theory-fem.md, "Graded meshes").  With r_x = Δx/Δx_0, r_z = Δz/Δz_0 of a cell
+        (an affine image of cell 0), ∂_d Φ scales as 1/r_d and the weights as r_x r_z, so
+
+            viscous   2 Σ_q ν_q [ (r_z/r_x) K^x_q + (r_x/r_z) K^z_q + K^xz_q ],
+            convection Σ_q (r_z a_x C^x_q + r_x a_z C^z_q),   divergence r_z D^x + r_x D^z,
+            mass and load r_x r_z times cell 0's,
+
+        with K^x = S_xx S_xx + ½ B B, K^z = S_zz S_zz + ½ A A, K^xz = ½ (A B + B A)
+        (A = ∂_z φ_x, B = ∂_x φ_z, S the symmetric gradient: S:S = S_xx² + S_zz² + ½ (A + B)²).
+        Also the per-column and per-row factors r_x, r_z."""
+        Sxx, Szz = dPhi[:, 0, 0], dPhi[:, 1, 1]                             # (18, 9)
+        A, B = dPhi[:, 0, 1], dPhi[:, 1, 0]
+        kx = np.einsum("iq,jq,q->qij", Sxx, Sxx, w) + 0.5 * np.einsum("iq,jq,q->qij", B, B, w)
+        kz = np.einsum("iq,jq,q->qij", Szz, Szz, w) + 0.5 * np.einsum("iq,jq,q->qij", A, A, w)
+        kxz = 0.5 * (np.einsum("iq,jq,q->qij", A, B, w) + np.einsum("iq,jq,q->qij", B, A, w))
+        return dict(visc_x=2.0 * kx, visc_z=2.0 * kz, visc_xz=2.0 * kxz,
+                    div_x=np.einsum("kq,jq,q->kj", Psi, Sxx, w),
+                    div_z=np.einsum("kq,jq,q->kj", Psi, Szz, w),
+                    rx=self.hx / self.hx[0], rz=self.hz / self.hz[0])
+
+    def _cell_factors(self, r, cells):
+        """(r_x, r_z) (ne,) of the cells: their size relative to cell 0 (graded grids)."""
+        return r["rx"][cells // self.nz], r["rz"][cells % self.nz]
 
     def cache_state(self) -> dict:
         """The assembly's cached scatter map (part of a checkpoint: the cached and the
@@ -153,7 +182,11 @@ class TaylorHoodQ2Q1(Q2Lattice):
         ud = r["udofs"][:, cells]                                  # (18, ne)
         pd = r["pdofs"][:, cells] + nu                             # (4, ne)
         inv_dt = 0.0 if not np.isfinite(dt) else 1.0 / dt
-        Ae, De = self._cell_matrices(r, x_adv[ud], inv_dt, viscosity_of, x_adv[pd])
+        if self.graded:
+            Ae, De = self._graded_cell_matrices(r, x_adv[ud], inv_dt, viscosity_of, x_adv[pd],
+                                                cells)
+        else:
+            Ae, De = self._cell_matrices(r, x_adv[ud], inv_dt, viscosity_of, x_adv[pd])
         cut_terms = None
         if cut is not None:
             idx = np.searchsorted(cells, cut.cells)
@@ -172,8 +205,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         if cut is not None:
             base = (base + self._ghost_penalty(r, cells, cut.cells, nu_c, inv_dt, n)
                     + self._pressure_ghost_penalty(r, cells, cut.cells, nu_c, inv_dt, n))
-        rhs = (self._cell_rhs(r, ud, x_old, gravity, inv_dt, n) if cut_terms is None
-               else self._cut_rhs(r, ud, x_old, gravity, inv_dt, n, *cut_terms))
+        rhs = (self._cell_rhs(r, ud, x_old, gravity, inv_dt, n, cells) if cut_terms is None
+               else self._cut_rhs(r, ud, x_old, gravity, inv_dt, n, *cut_terms, cells=cells))
         active = self._gather_cache.get("active")
         if active is None:
             active = _sorted_union(n, ud, pd)
@@ -182,7 +215,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
         bed_cells = cells[cells % self.nz == 0]
         if len(bed_cells) == 0:
             return _Q2Q1StepSystem(base, zero, zero, rhs, active, lambda friction_of: zero)
-        if cut is not None and len(cut.bed_cells):
+        if (cut is not None and len(cut.bed_cells)) or self.graded:
             friction_for, normal = self._cut_bed_terms(r, bed_cells, cut, x_adv, x_old,
                                                        viscosity_of, n, zero)
         else:
@@ -194,12 +227,17 @@ class TaylorHoodQ2Q1(Q2Lattice):
     def _cut_bed_terms(self, r, bed_cells, cut, x_adv, x_old, viscosity_of, n, zero):
         """:meth:`_bed_terms` with the bed edges of cut cells integrated over their wet part
         {η > 0} only (the rule of :mod:`femchute.cutcell`): the bed friction of a thin front
-        must not see the pressure extrapolated below a dry part of the edge."""
-        whole = bed_cells[~np.isin(bed_cells, cut.bed_cells)]
+        must not see the pressure extrapolated below a dry part of the edge.  (On a graded
+        grid also without cut cells, ``cut`` None or without bed cells: the segments carry
+        each edge's own length.)"""
+        has_cut = cut is not None and len(cut.bed_cells) > 0
+        whole = bed_cells[~np.isin(bed_cells, cut.bed_cells)] if has_cut else bed_cells
         segments = []
         if len(whole):
             segments.append(self._bed_segment(r, whole, x_adv, x_old, viscosity_of, None))
-        segments.append(self._bed_segment(r, cut.bed_cells, x_adv, x_old, viscosity_of, cut))
+        if has_cut:
+            segments.append(self._bed_segment(r, cut.bed_cells, x_adv, x_old, viscosity_of,
+                                              cut))
 
         def operator(coefficients):
             return sum((self._segment_operator(seg, c, n, k) for seg, (c, k) in
@@ -225,17 +263,29 @@ class TaylorHoodQ2Q1(Q2Lattice):
         nu_dofs = self.n_velocity
         bud, bpd = r["udofs"][:, cells], r["pdofs"][:, cells] + nu_dofs
         nb = len(cells)
-        if cut is None:
+        if cut is None and self.graded:         # bed edges of row 0: r_z = 1, r_x per column
+            rx = r["rx"][cells // self.nz]
+            bPhi = np.broadcast_to(r["bPhi"], (nb,) + r["bPhi"].shape)
+            bd = np.array(np.broadcast_to(r["bdPhi"], (nb,) + r["bdPhi"].shape))
+            bd[:, :, :, 0] /= rx[:, None, None, None]
+            bPsi = np.broadcast_to(r["bPsi"], (nb,) + r["bPsi"].shape)
+            bw = rx[:, None] * r["bw"][None, :]
+            xq = self.x_lines[cells // self.nz][:, None] + rx[:, None] * r["bx"][None, :]
+        elif cut is None:
             bPhi = np.broadcast_to(r["bPhi"], (nb,) + r["bPhi"].shape)
             bd = np.broadcast_to(r["bdPhi"], (nb,) + r["bdPhi"].shape)
             bPsi = np.broadcast_to(r["bPsi"], (nb,) + r["bPsi"].shape)
             bw = np.broadcast_to(r["bw"], (nb, len(r["bw"])))
             xq = (cells // self.nz)[:, None] * self.dx + r["bx"][None, :]
         else:
-            points = SimpleNamespace(s=cut.bed_s, t=np.zeros_like(cut.bed_s))
+            points = SimpleNamespace(s=cut.bed_s, t=np.zeros_like(cut.bed_s), cells=cells)
             Phi, bd, bPsi = self._cut_bases(points)
             bPhi, bw = Phi[:, :, 0, :], cut.bed_w
-            xq = ((cells // self.nz)[:, None] + cut.bed_s) * self.dx
+            if self.graded:
+                i = cells // self.nz
+                xq = self.x_lines[i][:, None] + cut.bed_s * self.hx[i][:, None]
+            else:
+                xq = ((cells // self.nz)[:, None] + cut.bed_s) * self.dx
         grad = np.einsum("ie,eicdq->ecdq", x_adv[bud], bd)
         nu_b = viscosity_at(viscosity_of, strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
                                                            grad[:, 1, 0], grad[:, 1, 1]),
@@ -271,6 +321,27 @@ class TaylorHoodQ2Q1(Q2Lattice):
         De = np.broadcast_to(-r["div"], (ne,) + r["div"].shape)            # (ne, 4, 18)
         return Ae, De
 
+    def _graded_cell_matrices(self, r, xe, inv_dt, viscosity_of, pe, cells):
+        """:meth:`_cell_matrices` on a graded grid: cell 0's matrices scaled by each cell's
+        r_x, r_z (:meth:`_graded_reference`)."""
+        rx, rz = self._cell_factors(r, cells)
+        scale = np.stack([1.0 / rx, 1.0 / rz])                     # ∂_d scales as 1/r_d
+        grad = np.einsum("ie,icdq->ecdq", xe, r["dPhi"]) * scale.T[:, None, :, None]
+        adv = np.einsum("ie,icq->ecq", xe, r["Phi"])              # (ne, 2, 9)
+        nu_q = viscosity_at(viscosity_of, strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
+                                                           grad[:, 1, 0], grad[:, 1, 1]),
+                            lambda: np.einsum("ke,kq->eq", pe, r["Psi"]))   # (ne, 9)
+        ne, nl = xe.shape[1], r["mass"].shape[0]
+        flat = nl * nl
+        adv = adv * np.stack([rz, rx], axis=1)[:, :, None]         # r_x r_z / r_d
+        Ae = ((nu_q * (rz / rx)[:, None]) @ r["visc_x"].reshape(-1, flat)
+              + (nu_q * (rx / rz)[:, None]) @ r["visc_z"].reshape(-1, flat)
+              + nu_q @ r["visc_xz"].reshape(-1, flat)
+              + adv.reshape(ne, -1) @ r["conv"].reshape(-1, flat)
+              ).reshape(ne, nl, nl) + (inv_dt * rx * rz)[:, None, None] * r["mass"][None]
+        De = -(rz[:, None, None] * r["div_x"][None] + rx[:, None, None] * r["div_z"][None])
+        return Ae, De
+
     @staticmethod
     def _cell_pattern(ud, pd, ae_shape, de_shape):
         """COO rows and columns of the entries [Ae, De^T, De] of the step matrix, in the
@@ -284,11 +355,19 @@ class TaylorHoodQ2Q1(Q2Lattice):
                                np.broadcast_to(ud.T[:, None, :], de_shape).ravel()])
         return rows, cols
 
-    def _cell_rhs(self, r, ud, x_old, gravity, inv_dt, n):
+    def _cell_rhs(self, r, ud, x_old, gravity, inv_dt, n, cells=None):
         """Right-hand side: body force ∫ g·v and, for finite Δt, M uⁿ/Δt."""
         nu = self.n_velocity
         rhs = np.zeros(n)
         fe = gravity[0] * r["load"][0] + gravity[1] * r["load"][1]             # (18,)
+        if self.graded:                                     # r_x r_z times cell 0's
+            area = np.prod(self._cell_factors(r, cells), axis=0)              # (ne,)
+            fe = fe[:, None] * area[None, :]
+            rhs[:nu] = np.bincount(ud.ravel(), weights=fe.ravel(), minlength=nu)
+            if inv_dt:
+                me = inv_dt * (r["mass"] @ x_old[ud]) * area[None, :]
+                rhs[:nu] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=nu)
+            return rhs
         rhs[:nu] = np.bincount(ud.ravel(), weights=np.broadcast_to(fe[:, None], ud.shape).ravel(),
                                minlength=nu)
         if inv_dt:
@@ -319,7 +398,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
         ∂_d of component c) and Ψ (nc, 4, nq) at the cut cells' quadrature points."""
         a, b, comp, pa, pb = self._local_offsets()
         ls, lt = _lagrange2(cut.s), _lagrange2(cut.t)                       # (3, nc, nq)
-        ds, dt_ = _lagrange2_d(cut.s) / self.dx, _lagrange2_d(cut.t) / self.dz
+        ds, dt_ = _lagrange2_d(cut.s) / self._hx(cut), _lagrange2_d(cut.t) / self._hz(cut)
         nc, nq = cut.s.shape
         Phi = np.zeros((nc, 18, 2, nq))
         dPhi = np.zeros((nc, 18, 2, 2, nq))
@@ -331,6 +410,14 @@ class TaylorHoodQ2Q1(Q2Lattice):
         Psi = (ms[pa] * mt[pb]).transpose(1, 0, 2)
         return Phi, dPhi, Psi
 
+    def _hx(self, cut):
+        """Δx of the cells of a rule (a scalar, or (nc, 1) on a graded grid)."""
+        return self.hx[cut.cells // self.nz][:, None] if self.graded else self.dx
+
+    def _hz(self, cut):
+        """Δz of the cells of a rule (a scalar, or (nc, 1) on a graded grid)."""
+        return self.hz[cut.cells % self.nz][:, None] if self.graded else self.dz
+
     def _cut_scalar_bases(self, cut):
         """The 9 scalar Q2 functions φ_m (m = 3a + b for the node offset (a, b)) at the cut
         cells' quadrature points: φ (nc, 9, nq), physical gradient ∂φ (nc, 9, 2, nq), and
@@ -338,7 +425,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
         (:meth:`_scalar_index`)."""
         _, _, _, pa, pb = self._local_offsets()
         ls, lt = _lagrange2(cut.s), _lagrange2(cut.t)                       # (3, nc, nq)
-        ds, dt_ = _lagrange2_d(cut.s) / self.dx, _lagrange2_d(cut.t) / self.dz
+        ds, dt_ = _lagrange2_d(cut.s) / self._hx(cut), _lagrange2_d(cut.t) / self._hz(cut)
         nc, nq = cut.s.shape
         phi = (ls[:, None] * lt[None, :]).reshape(9, nc, nq).transpose(1, 0, 2)
         dphi = np.stack([(ds[:, None] * lt[None, :]).reshape(9, nc, nq),
@@ -403,6 +490,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         gp, gw = np.polynomial.legendre.leggauss(3)
         gp, gw = 0.5 * (gp + 1), 0.5 * gw
         h, length = (self.dx, self.dz) if normal == 0 else (self.dz, self.dx)
+        if self.graded:                 # unit sizes, scaled per face (_graded_face_values)
+            h = length = 1.0
         along, across = (b, a) if normal == 0 else (a, b)
         tang = _lagrange2(gp)[along]                                  # (18, 3)
         d1 = [_lagrange2_d(np.array([1.0]))[across, 0], _lagrange2_d(np.array([0.0]))[across, 0]]
@@ -451,9 +540,15 @@ class TaylorHoodQ2Q1(Q2Lattice):
         rows, cols, vals = [], [], []
         for normal, h, A, B, nu_f in self._cut_faces(cells, cut_cells, nu_cut):
             a_idx, b_idx, g1, g2 = self._face_jump_entries(normal)
+            dofs = np.concatenate([r["udofs"][:, A], r["udofs"][:, B]]).T   # (nf, 36)
+            if self.graded:
+                vals.append(self._graded_face_values(normal, A, B, a_idx, b_idx, g1, g2,
+                                                     nu_f, inv_dt))
+                rows.append(dofs[:, a_idx].ravel())
+                cols.append(dofs[:, b_idx].ravel())
+                continue
             c1 = self.ghost_penalty * (nu_f * h + h**3 * inv_dt)
             c2 = self.ghost_penalty * (nu_f * h**3 + h**5 * inv_dt)
-            dofs = np.concatenate([r["udofs"][:, A], r["udofs"][:, B]]).T   # (nf, 36)
             vals.append((c1[:, None] * g1[None, :] + c2[:, None] * g2[None, :]).ravel())
             rows.append(dofs[:, a_idx].ravel())
             cols.append(dofs[:, b_idx].ravel())
@@ -472,6 +567,11 @@ class TaylorHoodQ2Q1(Q2Lattice):
         rows, cols, vals = [], [], []
         for normal, h, A, B, nu_f in self._cut_faces(cells, cut_cells, nu_cut):
             G = self._pressure_face_jump(normal)                              # (8, 8)
+            if self.graded:             # unit sizes: scale by the cells' own (see below)
+                hA, hB, length, h = self._face_sizes(normal, A, B)
+                sc = np.concatenate([np.repeat(1.0 / hA[:, None], 4, 1),
+                                     np.repeat(1.0 / hB[:, None], 4, 1)], axis=1)
+                G = G[None] * sc[:, :, None] * sc[:, None, :] * length[:, None, None]
             c = -self.pressure_ghost_penalty * h**3 / (nu_f + h**2 * inv_dt)
             dofs = np.concatenate([r["pdofs"][:, A], r["pdofs"][:, B]]).T + self.n_velocity
             vals.append((c[:, None, None] * G[None]).ravel())
@@ -492,6 +592,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         gp, gw = np.polynomial.legendre.leggauss(2)
         gp, gw = 0.5 * (gp + 1), 0.5 * gw
         h, length = (self.dx, self.dz) if normal == 0 else (self.dz, self.dx)
+        if self.graded:                 # unit sizes, scaled per face
+            h = length = 1.0
         along, across = (pb, pa) if normal == 0 else (pa, pb)
         tang = np.stack([1 - gp, gp])[along]                          # (4, 2)
         d = np.array([-1.0, 1.0])[across] / h                         # (4,)
@@ -499,6 +601,31 @@ class TaylorHoodQ2Q1(Q2Lattice):
         out = np.einsum("aq,bq,q->ab", J, J, gw * length)
         self.__dict__[key] = out
         return out
+
+    def _face_sizes(self, normal, A, B):
+        """Per face between cells A and B across x (normal 0) or z (1) of a graded grid: the
+        heights hA, hB of the two cells over the face, the face length and h_F = (hA + hB)/2
+        (the size of the penalty's coefficients, as in the generic assembly)."""
+        if normal == 0:
+            hA, hB, length = self.hx[A // self.nz], self.hx[B // self.nz], self.hz[A % self.nz]
+        else:
+            hA, hB, length = self.hz[A % self.nz], self.hz[B % self.nz], self.hx[A // self.nz]
+        return hA, hB, length, 0.5 * (hA + hB)
+
+    def _graded_face_values(self, normal, A, B, a_idx, b_idx, g1, g2, nu_f, inv_dt):
+        """The velocity ghost-penalty entries of faces of a graded grid: the face matrices of
+        unit size (:meth:`_face_jumps` on a grid with h = |F| = 1) with the k-th normal
+        derivative of each side scaled by its own height, 1/h_A^k, 1/h_B^k, times |F|, and
+        the coefficients of h_F."""
+        hA, hB, length, h = self._face_sizes(normal, A, B)
+        side_a, side_b = a_idx >= 18, b_idx >= 18                 # local dof of cell B?
+        out = 0.0
+        for k, g, coef in ((1, g1, nu_f * h + h**3 * inv_dt),
+                           (2, g2, nu_f * h**3 + h**5 * inv_dt)):
+            sa = np.where(side_a[None, :], hB[:, None] ** -k, hA[:, None] ** -k)
+            sb = np.where(side_b[None, :], hB[:, None] ** -k, hA[:, None] ** -k)
+            out = out + (self.ghost_penalty * coef * length)[:, None] * g[None, :] * sa * sb
+        return out.ravel()
 
     def _face_jump_entries(self, normal: int):
         """The entries of the face matrices :meth:`_face_jumps` that are not zero by the
@@ -511,14 +638,19 @@ class TaylorHoodQ2Q1(Q2Lattice):
             self.__dict__[key] = (a_idx, b_idx, G1[a_idx, b_idx], G2[a_idx, b_idx])
         return self.__dict__[key]
 
-    def _cut_rhs(self, r, ud, x_old, gravity, inv_dt, n, idx, mass_cut, load_cut):
+    def _cut_rhs(self, r, ud, x_old, gravity, inv_dt, n, idx, mass_cut, load_cut, cells=None):
         """:meth:`_cell_rhs` with the cut cells' load and mass over their fluid parts."""
         nu = self.n_velocity
         fe = np.repeat((gravity[0] * r["load"][0] + gravity[1] * r["load"][1])[:, None],
                        ud.shape[1], axis=1)                                  # (18, ne)
+        area = np.prod(self._cell_factors(r, cells), axis=0) if self.graded else None
+        if area is not None:
+            fe = fe * area[None, :]
         fe[:, idx] = (gravity[0] * load_cut[:, 0] + gravity[1] * load_cut[:, 1]).T
         if inv_dt:
             me = inv_dt * (r["mass"] @ x_old[ud])                               # (18, ne)
+            if area is not None:
+                me = me * area[None, :]
             me[:, idx] = inv_dt * np.einsum("eij,je->ie", mass_cut, x_old[ud[:, idx]])
             fe = fe + me
         rhs = np.zeros(n)
