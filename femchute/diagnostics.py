@@ -26,9 +26,19 @@ from .rheology import strain_rate_norm, viscosity_at
 from .scales import froude_number
 
 
-def _depth_points(x_c, h, dz, per_cell=3):
-    """Gauss points and weights of ∫₀ʰ dz in each column (composite over cells of height dz)."""
+def _depth_points(x_c, h, dz, per_cell=3, z_lines=None):
+    """Gauss points and weights of ∫₀ʰ dz in each column (composite over cells of height dz,
+    or over the rows [z_k, z_{k+1}] of a graded grid's ``z_lines``)."""
     gp, gw = np.polynomial.legendre.leggauss(per_cell)
+    if z_lines is not None:
+        # segment k of column c: [z_k, min(z_{k+1}, h_c)], empty if z_k >= h_c
+        lo = z_lines[None, :-1]
+        hi = np.minimum(z_lines[None, 1:], h[:, None])
+        length = np.clip(hi - lo, 0.0, None)
+        z = lo[:, :, None] + 0.5 * length[:, :, None] * (gp[None, None, :] + 1.0)
+        w = 0.5 * length[:, :, None] * gw[None, None, :]
+        xs = np.broadcast_to(np.asarray(x_c)[:, None, None], z.shape)
+        return xs, z, w
     nseg = max(1, int(math.ceil(np.max(h) / dz))) if np.max(h) > 0 else 1
     seg = np.arange(nseg)
     # segment k of column c: [k dz, min((k+1) dz, h_c)], empty if k dz >= h_c
@@ -67,7 +77,8 @@ class Diagnostics:
         """The profiles.csv columns (without t) at column centres x_c with depths h."""
         disc = self.disc
         h = np.asarray(h, dtype=float)
-        xs, z, w = _depth_points(np.asarray(x_c), h, disc.dz)
+        xs, z, w = _depth_points(np.asarray(x_c), h, disc.dz,
+                                 z_lines=disc.z_lines if disc.graded else None)
         pts = np.column_stack([xs.ravel(), z.ravel()])
         u = disc.velocity_at(x, pts)[:, 0].reshape(z.shape)
         wet = h > 0

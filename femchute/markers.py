@@ -40,13 +40,16 @@ VelocityField = Callable[[np.ndarray], np.ndarray]
 
 
 class OverlayGrid:
-    """Uniform ``nx x nz`` cell grid on [0, length] x [0, height], ``dx = length/nx``,
-    ``dz = height/nz``.
+    """``nx x nz`` cell grid on [0, length] x [0, height]: uniform, ``dx = length/nx``,
+    ``dz = height/nz``, or tensor-product graded with the grid lines ``xs`` (nx + 1,) and
+    ``zs`` (nz + 1,) (docs/theory-fem.md, "Graded meshes"; ``dx``, ``dz`` are then the smallest
+    column width and row height, ``widths`` and ``heights`` all of them).
 
-    Cell ``(i, j)`` is ``[i dx, (i+1) dx) x [j dz, (j+1) dz)``; its index is ``e = i*nz + j``.
+    Cell ``(i, j)`` is ``[x_i, x_{i+1}) x [z_j, z_{j+1})`` (uniform: ``[i dx, (i+1) dx) x
+    [j dz, (j+1) dz)``); its index is ``e = i*nz + j``.
     """
 
-    def __init__(self, length: float, height: float, nx: int, nz: int):
+    def __init__(self, length: float, height: float, nx: int, nz: int, xs=None, zs=None):
         if not (length > 0 and height > 0):
             raise ValueError(f"length and height must be > 0, got {length!r}, {height!r}")
         if int(nx) != nx or int(nz) != nz or nx < 1 or nz < 1:
@@ -55,9 +58,35 @@ class OverlayGrid:
         self.height = float(height)
         self.nx = int(nx)
         self.nz = int(nz)
-        self.dx = self.length / self.nx
-        self.dz = self.height / self.nz
         self.ncells = self.nx * self.nz
+        self.graded = xs is not None or zs is not None
+        self.x_lines = (np.linspace(0.0, self.length, self.nx + 1) if xs is None
+                        else np.asarray(xs, dtype=float))
+        self.z_lines = (np.linspace(0.0, self.height, self.nz + 1) if zs is None
+                        else np.asarray(zs, dtype=float))
+        if len(self.x_lines) != self.nx + 1 or len(self.z_lines) != self.nz + 1:
+            raise ValueError("xs and zs must hold nx + 1 and nz + 1 grid lines")
+        #: column widths and row heights (m)
+        self.widths, self.heights = np.diff(self.x_lines), np.diff(self.z_lines)
+        if self.graded:
+            self.dx, self.dz = float(self.widths.min()), float(self.heights.min())
+        else:
+            self.dx = self.length / self.nx
+            self.dz = self.height / self.nz
+
+    def marker_spacing(self, k: int) -> tuple[float, float]:
+        """(s_x, s_z) (m) of the lattice of ``k x k`` markers per cell: dx/k, dz/k; on a graded
+        grid the spacing that tiles [0, L] x [0, H] with at least k per smallest width and
+        height (so every cell holds k x k or more, all markers of one area)."""
+        if not self.graded:
+            return self.dx / k, self.dz / k
+        mx = math.ceil(k * self.length / self.dx * (1 - 1e-12))
+        mz = math.ceil(k * self.height / self.dz * (1 - 1e-12))
+        return self.length / mx, self.height / mz
+
+    def cell_areas(self) -> np.ndarray:
+        """(nx, nz) cell areas (m^2)."""
+        return np.outer(self.widths, self.heights)
 
     def __repr__(self):
         return (f"OverlayGrid(length={self.length!r}, height={self.height!r}, "
@@ -71,8 +100,14 @@ class OverlayGrid:
         interior cell edge goes to whichever side the floating-point division puts it.  O(m).
         """
         p = np.asarray(points, dtype=float).reshape(-1, 2)
-        i = np.floor(p[:, 0] / self.dx)
-        j = np.floor(p[:, 1] / self.dz)
+        if self.graded:             # a search per axis; NaN sorts last, then clipped
+            i = np.searchsorted(self.x_lines, p[:, 0], side="right") - 1.0
+            j = np.searchsorted(self.z_lines, p[:, 1], side="right") - 1.0
+            i[np.isnan(p[:, 0])] = 0.0
+            j[np.isnan(p[:, 1])] = 0.0
+        else:
+            i = np.floor(p[:, 0] / self.dx)
+            j = np.floor(p[:, 1] / self.dz)
         # clip in float first so that huge or non-finite values cannot overflow the int cast
         i = np.clip(np.nan_to_num(i, nan=0.0), 0, self.nx - 1).astype(np.intp)
         j = np.clip(np.nan_to_num(j, nan=0.0), 0, self.nz - 1).astype(np.intp)
@@ -85,10 +120,14 @@ class OverlayGrid:
 
     def column_centres(self) -> np.ndarray:
         """x of the column centres, ``(i + 1/2) dx`` (m), shape (nx,)."""
+        if self.graded:
+            return 0.5 * (self.x_lines[:-1] + self.x_lines[1:])
         return (np.arange(self.nx) + 0.5) * self.dx
 
     def row_centres(self) -> np.ndarray:
         """z of the row centres, ``(j + 1/2) dz`` (m), shape (nz,)."""
+        if self.graded:
+            return 0.5 * (self.z_lines[:-1] + self.z_lines[1:])
         return (np.arange(self.nz) + 0.5) * self.dz
 
 
@@ -117,6 +156,16 @@ class MarkerSet:
         arrays x, z -> bool array (None: all).
         """
         k = _positive_int(k, "k")
+        if grid.graded:             # the uniform lattice of grid.marker_spacing
+            sx, sz = grid.marker_spacing(k)
+            xs = (np.arange(round(grid.length / sx)) + 0.5) * sx
+            zs = (np.arange(round(grid.height / sz)) + 0.5) * sz
+            X, Z = np.meshgrid(xs, zs, indexing="ij")
+            x, z = X.ravel(), Z.ravel()
+            if region is not None:
+                keep = np.broadcast_to(np.asarray(region(x, z), dtype=bool), x.shape)
+                x, z = x[keep], z[keep]
+            return cls(np.column_stack([x, z]), sx * sz, spacing=(sx, sz))
         xs = (np.arange(grid.nx * k) + 0.5) * (grid.dx / k)
         zs = (np.arange(grid.nz * k) + 0.5) * (grid.dz / k)
         X, Z = np.meshgrid(xs, zs, indexing="ij")
@@ -132,6 +181,9 @@ class MarkerSet:
     def empty(cls, grid: OverlayGrid, k: int) -> "MarkerSet":
         """No markers, with the area and spacing of a ``k x k`` per cell lattice."""
         k = _positive_int(k, "k")
+        if grid.graded:
+            sx, sz = grid.marker_spacing(k)
+            return cls(np.empty((0, 2)), sx * sz, spacing=(sx, sz))
         return cls(np.empty((0, 2)), grid.dx * grid.dz / k**2, spacing=(grid.dx / k, grid.dz / k))
 
     def add(self, points) -> None:
@@ -176,6 +228,8 @@ class MarkerSet:
         seeded rectangle of depth d it is exactly d when d is a multiple of dz/k.
         """
         i, _ = grid.locate(self.positions)
+        if grid.graded:
+            return np.bincount(i, minlength=grid.nx) * self.area / grid.widths
         return np.bincount(i, minlength=grid.nx) * (self.area / grid.dx)
 
     def kernel_depth(self, grid: OverlayGrid, periodic: bool = False) -> np.ndarray:
@@ -192,6 +246,8 @@ class MarkerSet:
         h = np.zeros(grid.nx)
         if not self.n:
             return h
+        if grid.graded:
+            return self._box_depth(grid, periodic)
         s = self.positions[:, 0] / grid.dx - 0.5        # position in column-centre units
         if periodic:                # x-periodic: the hat wraps from the last column to the first
             i0 = np.floor(s).astype(np.int64)
@@ -208,6 +264,31 @@ class MarkerSet:
         h += np.bincount(i0, weights=1.0 - f, minlength=grid.nx)
         h += np.bincount(i1, weights=f, minlength=grid.nx)
         return h * (self.area / grid.dx)
+
+    def _box_depth(self, grid: OverlayGrid, periodic: bool) -> np.ndarray:
+        """:meth:`kernel_depth` on a graded grid: each marker's area spread uniformly over
+        its footprint, the box [x_m − s/2, x_m + s/2] of the marker lattice's spacing s
+        (``spacing[0]``, ≤ dx/k on a graded grid), shared among the columns in proportion to
+        their overlap with it: h_i = Σ_m area overlap_im/(s Δx_i).  Mass-consistent
+        (Σ h_i Δx_i = volume) and exact for material on the lattice: the footprints of a
+        seeded or injected layer tile it, so every column, whatever its width, gets the
+        layer's depth (a hat through unequal column centres does not).  The price: a marker
+        crossing a column edge moves its area over the distance s, not dx.  Since s ≤ every
+        Δx_i the box meets at most two columns; at x = 0 and x = L it is mirrored (the whole
+        area stays in the end column), or wrapped if periodic."""
+        s = self.spacing[0] if self.spacing is not None else min(grid.dx, math.sqrt(self.area))
+        L, xl = grid.length, grid.x_lines
+        a = self.positions[:, 0] - 0.5 * s
+        b = self.positions[:, 0] + 0.5 * s
+        if periodic:
+            a, b = np.mod(a, L), np.mod(b, L)
+        ia, _ = grid.locate(np.column_stack([a, np.zeros_like(a)]))
+        ib, _ = grid.locate(np.column_stack([b, np.zeros_like(b)]))
+        split = ia != ib
+        fa = np.where(split, np.clip((xl[ia + 1] - np.clip(a, 0.0, L)) / s, 0.0, 1.0), 1.0)
+        h = np.bincount(ia, weights=fa, minlength=grid.nx)
+        h += np.bincount(ib, weights=1.0 - fa, minlength=grid.nx)
+        return h * self.area / grid.widths
 
     def column_top(self, grid: OverlayGrid) -> np.ndarray:
         """Highest marker z per column plus half the vertical marker spacing (m); 0 where empty.
@@ -291,7 +372,8 @@ class MarkerSet:
 class Injector:
     """Markers entering at x = 0 at exactly the inflow flux ``q = integral_0^h_in u_in(z) dz``.
 
-    The inlet is split into horizontal strips of height dz/k (the last one partial when
+    The inlet is split into horizontal strips of height dz/k (on a graded grid the vertical
+    spacing of :meth:`OverlayGrid.marker_spacing`; the last one partial when
     ``inflow_height`` is not a multiple).  Strip s carries the flux ``q_s = integral u_in dz``
     over the strip (16-point Gauss-Legendre per strip) and has received the area ``A_s = q_s t``
     by time t.  Every marker has the area ``a = (dx/k)(dz/k)``; marker n = 0, 1, ... of a strip
@@ -317,9 +399,14 @@ class Injector:
         self.k = k
         self.inflow_height = float(inflow_height)
         self.velocity_profile = velocity_profile
-        self.area = (grid.dx / k) * (grid.dz / k)
-        self.spacing = (grid.dx / k, grid.dz / k)
-        self.strip_edges = _strip_edges(self.inflow_height, grid.dz / k)
+        if grid.graded:             # the markers' lattice (OverlayGrid.marker_spacing)
+            sx, sz = grid.marker_spacing(k)
+            self.area, self.spacing = sx * sz, (sx, sz)
+            self.strip_edges = _strip_edges(self.inflow_height, sz)
+        else:
+            self.area = (grid.dx / k) * (grid.dz / k)
+            self.spacing = (grid.dx / k, grid.dz / k)
+            self.strip_edges = _strip_edges(self.inflow_height, grid.dz / k)
         self.strip_heights = np.diff(self.strip_edges)
         self.strip_centres = 0.5 * (self.strip_edges[:-1] + self.strip_edges[1:])
         self.strip_flux = _strip_integrals(velocity_profile, self.strip_edges, self.GAUSS_POINTS)

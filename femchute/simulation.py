@@ -26,6 +26,7 @@ from .discretisation import get_scheme
 from .io import TIMESERIES_COLUMNS, make_summary
 from .linsolve import LinearSolveError, LinearSolver, resolve_solver
 from .loop import LANDING_RTOL, SimulationError
+from .grading import mesh_lines
 from .markers import OverlayGrid
 from .rheology import make_rheology, needs_pressure
 from .scales import time_scale
@@ -42,6 +43,11 @@ def build(case: Case, scheme=None, stepper=None) -> "Simulation":
     """Turn a validated case into a ready simulation.  ``scheme`` (element pair) and
     ``stepper`` (time stepper) override the case's choice: a class or a registered name."""
     return Simulation(case, scheme=scheme, stepper=stepper)
+
+
+def _axis_lines(lines, extent, n):
+    """Grid lines of one axis, equally spaced where the case leaves it uniform (None)."""
+    return np.linspace(0.0, extent, n + 1) if lines is None else lines
 
 
 def _resolve(value, default_name, lookup):
@@ -75,13 +81,19 @@ class Simulation:
             raise CaseError(str(exc).strip("'\"")) from None
         self.linear_solver = LinearSolver(self.solver)
         periodic = self.kind == "layer" or (self.kind == "release" and g.sides == "periodic")
-        from .grading import is_graded
-        if is_graded(case):
-            raise CaseError("a graded mesh is not yet supported by runs (only by the "
-                            "discretisation)")
-        self.disc = scheme_cls(g.length, g.height, mesh.nx, mesh.nz, periodic_x=periodic)
+        xs, zs = mesh_lines(case)                 # None, None: uniform
+        if xs is None and zs is None:
+            self.disc = scheme_cls(g.length, g.height, mesh.nx, mesh.nz, periodic_x=periodic)
+        else:
+            self.disc = scheme_cls(g.length, g.height, mesh.nx, mesh.nz, periodic_x=periodic,
+                                   xs=_axis_lines(xs, g.length, mesh.nx),
+                                   zs=_axis_lines(zs, g.height, mesh.nz))
         self.bed = make_bed_law(self.disc, case.basal, gravity=g.gravity)
-        self.grid = OverlayGrid(g.length, g.height, mesh.nx, mesh.nz)
+        if self.disc.graded:
+            self.grid = OverlayGrid(g.length, g.height, mesh.nx, mesh.nz,
+                                    xs=self.disc.x_lines, zs=self.disc.z_lines)
+        else:
+            self.grid = OverlayGrid(g.length, g.height, mesh.nx, mesh.nz)
         self.surface = make_surface(case, self.grid)
         self.diagnostics = Diagnostics(self.disc, case, self.viscosity_of)
         fixed, fixed_values = self._dirichlet_conditions()
@@ -203,7 +215,32 @@ class Simulation:
         else:
             u = max(np.abs(x[0:nu:2]).max(initial=0.0), u_floor)
             w = np.abs(x[1:nu:2]).max(initial=0.0)
+        if self.disc.graded:
+            return self._graded_courant_rate(x, u_floor)
         return max(u / self.disc.dx, w / self.disc.dz)
+
+    def _graded_courant_rate(self, x, u_floor):
+        """:meth:`courant_rate` on a graded grid: per cell, max(|u|/Δx_i, |w|/Δz_j) of each
+        marker over the cell that holds it (of each velocity node over the smallest cell
+        that touches it, for a layer), and the inflow floor over the inlet column."""
+        nu, g = self.disc.n_velocity, self.grid
+        if self.surface.moves_material:
+            pts = self.surface.markers.positions
+            vel = (np.asarray(self.disc.velocity_at(x, pts)) if len(pts) else np.zeros((0, 2)))
+            i, j = g.locate(pts)
+            hx, hz = g.widths[i], g.heights[j]
+        else:
+            loc = self.disc.velocity_dof_locations()[:, 0:nu:2]
+            vel = np.column_stack([x[0:nu:2], x[1:nu:2]])
+            sizes = []
+            for eps in (-1e-9, 1e-9):       # the cells on either side of a node on a line
+                i, j = g.locate(loc.T + eps * np.array([g.length, g.height]))
+                sizes.append((g.widths[i], g.heights[j]))
+            hx = np.minimum(sizes[0][0], sizes[1][0])
+            hz = np.minimum(sizes[0][1], sizes[1][1])
+        rate = max((np.abs(vel[:, 0]) / hx).max(initial=0.0),
+                   (np.abs(vel[:, 1]) / hz).max(initial=0.0))
+        return max(rate, u_floor / g.widths[0])
 
     def advance(self, dt: float) -> None:
         """One time step of length dt (s):
@@ -298,7 +335,10 @@ class Simulation:
     def depth_at(self, xs: float, depths: np.ndarray | None = None) -> float:
         """Flow depth (m) of the grid column holding x = xs, from ``depths`` (the result of
         :meth:`column_depth`, if already computed) or computed here."""
-        i = min(int(xs / self.grid.dx), self.grid.nx - 1)
+        if self.grid.graded:
+            i = int(self.grid.locate(np.array([[xs, 0.0]]))[0][0])
+        else:
+            i = min(int(xs / self.grid.dx), self.grid.nx - 1)
         return float((self.column_depth() if depths is None else depths)[i])
 
     def mass_balance(self) -> dict:
@@ -315,7 +355,10 @@ class Simulation:
     def series_row(self) -> dict:
         """One timeseries.csv row of the current state."""
         mb = self.mass_balance()
-        i_mid = min(int(0.5 * self.grid.nx), self.grid.nx - 1)
+        if self.grid.graded:                # the column that holds x = L/2
+            i_mid = int(self.grid.locate(np.array([[0.5 * self.grid.length, 0.0]]))[0][0])
+        else:
+            i_mid = min(int(0.5 * self.grid.nx), self.grid.nx - 1)
         x_mid = self.grid.column_centres()[i_mid]
         h_mid = self.column_depth()[i_mid]
         prof = self.diagnostics.profiles(self.x, np.array([x_mid]), np.array([h_mid]))

@@ -159,6 +159,8 @@ class MarkerTracked(FreeSurface):
         """(nx, nz) the markers' area in each cell over the cell's area."""
         g = self.grid
         counts = self.markers.cell_counts(g).reshape(g.nx, g.nz)
+        if g.graded:
+            return counts * self.markers.area / g.cell_areas()
         return counts * self.markers.area / (g.dx * g.dz)
 
     def fluid_cells(self):
@@ -169,7 +171,8 @@ class MarkerTracked(FreeSurface):
             phi = self.marker_fraction() if self.overhang_marker_fraction else None
             cells = fluid_region(self.column_depth(), g.nx, g.nz, g.dx, g.dz,
                                  self.min_fraction, self.inlet_height, self.periodic,
-                                 marker_fraction=phi)
+                                 marker_fraction=phi,
+                                 lines=(g.x_lines, g.z_lines) if g.graded else None)
         else:
             cells = np.nonzero(self.markers.fluid_cells(g))[0]
         self.wall_time += time.perf_counter() - t0
@@ -265,8 +268,16 @@ class MarkerSurface(MarkerTracked):
         loc = disc.velocity_dof_locations()[:, inlet]
         if self.trace == "l2":
             g = self.grid
-            nodal = l2_trace(self.inflow_velocity, self.injector.inflow_height, g.nz, g.dz)
-            u = nodal[np.rint(loc[1] / (0.5 * g.dz)).astype(np.int64)]
+            if g.graded:
+                nodal = l2_trace(self.inflow_velocity, self.injector.inflow_height, g.nz, g.dz,
+                                 lines=g.z_lines)
+                nodes = np.empty(2 * g.nz + 1)
+                nodes[::2] = g.z_lines
+                nodes[1::2] = 0.5 * (g.z_lines[:-1] + g.z_lines[1:])
+                u = nodal[np.argmin(np.abs(loc[1][:, None] - nodes[None, :]), axis=1)]
+            else:
+                nodal = l2_trace(self.inflow_velocity, self.injector.inflow_height, g.nz, g.dz)
+                u = nodal[np.rint(loc[1] / (0.5 * g.dz)).astype(np.int64)]
         else:
             u = self.inflow_velocity(loc[1])
         return inlet, np.where(inlet % 2 == 0, u, 0.0)
@@ -306,11 +317,13 @@ class MarkerSurface(MarkerTracked):
         self.injector.load_state(state["injector"])
 
 
-def l2_trace(u_in, h_in: float, nz: int, dz: float) -> np.ndarray:
+def l2_trace(u_in, h_in: float, nz: int, dz: float, lines=None) -> np.ndarray:
     """Nodal values at z = J Δz/2 (J = 0 … 2 nz) of the L2 projection of u_in(z) (zero above
     h_in) onto continuous piecewise quadratics on the cells [j Δz, (j+1) Δz]: M c = b with the
     1-D P2 mass matrix and b_J = ∫ u_in φ_J dz (16 Gauss points on each side of h_in in the cell
-    that holds it).  The constant is in the space, so ∫ u_h dz = ∫ u_in dz: the flux is exact."""
+    that holds it).  The constant is in the space, so ∫ u_h dz = ∫ u_in dz: the flux is exact.
+    ``lines``: the row lines z_0 … z_nz of a graded grid (cells [z_j, z_{j+1}], nodes at the
+    lines and their midpoints)."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
     gp, gw = np.polynomial.legendre.leggauss(16)
@@ -321,8 +334,14 @@ def l2_trace(u_in, h_in: float, nz: int, dz: float) -> np.ndarray:
         nodes = 2 * j + np.arange(3)
         rows += list(np.repeat(nodes, 3))
         cols += list(np.tile(nodes, 3))
-        vals += list(me.ravel())
-        lo, hi = j * dz, (j + 1) * dz
+        if lines is not None:
+            lo, hi = float(lines[j]), float(lines[j + 1])
+            dz = hi - lo
+            vals += list((dz / 30.0 * np.array([[4.0, 2.0, -1.0], [2.0, 16.0, 2.0],
+                                                [-1.0, 2.0, 4.0]])).ravel())
+        else:
+            vals += list(me.ravel())
+            lo, hi = j * dz, (j + 1) * dz
         for a, c in ((lo, min(hi, max(lo, h_in))), (min(hi, max(lo, h_in)), hi)):
             if c <= a:
                 continue

@@ -94,11 +94,24 @@ def _run(run_dir) -> RunDirectory:
     return run_dir if isinstance(run_dir, RunDirectory) else RunDirectory(run_dir)
 
 
+def _column_widths(x_centres) -> np.ndarray:
+    """Column widths from the column centres of profiles.csv, the first column starting at
+    x = 0 (the edges follow as e_{i+1} = 2 x_i − e_i: exact for any grid, graded or not)."""
+    x = np.asarray(x_centres, dtype=float)
+    edges = np.zeros(len(x) + 1)
+    for i, c in enumerate(x):
+        edges[i + 1] = 2.0 * c - edges[i]
+    return np.diff(edges)
+
+
 def _profile_scalars(p, L) -> dict:
     """The scalars of the final profile ``p`` (channel mean, values at x̂ = 0.5, outlet)."""
     x, h = p["x"], p["h"]
     dx = L / len(x)
     xm = 0.5 * L
+    widths = _column_widths(x)
+    if not np.allclose(widths, dx, rtol=1e-9, atol=0.0):    # graded columns
+        dx = widths
 
     def at_mid(col):
         # NaN (no material) in a neighbouring column gives NaN

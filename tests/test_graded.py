@@ -172,3 +172,137 @@ def test_points_are_located_and_evaluated_on_the_graded_lattice():
     i, j = cells // disc.nz, cells % disc.nz
     assert np.all((disc.x_lines[i] <= X) & (X <= disc.x_lines[i + 1]))
     assert np.all((disc.z_lines[j] <= Z) & (Z <= disc.z_lines[j + 1]))
+
+
+# -------------------------------------------------- overlay grid, markers and the surface
+def _graded_grid():
+    from femchute.markers import OverlayGrid
+    xs = grid_lines(1.0, 8, [0.3], [3, 5], [0.25, 3.0])
+    zs = grid_lines(0.25, 5, None, None, [5.0])
+    return OverlayGrid(1.0, 0.25, 8, 5, xs=xs, zs=zs)
+
+
+def test_overlay_grid_locates_by_a_search_per_axis():
+    g = _graded_grid()
+    rng = np.random.default_rng(3)
+    pts = np.column_stack([rng.uniform(-0.1, 1.1, 500), rng.uniform(-0.1, 0.3, 500)])
+    i, j = g.locate(pts)
+    inside = (pts[:, 0] >= 0) & (pts[:, 0] < 1.0) & (pts[:, 1] >= 0) & (pts[:, 1] < 0.25)
+    ok = ((g.x_lines[i] <= pts[:, 0]) & (pts[:, 0] < g.x_lines[i + 1])
+          & (g.z_lines[j] <= pts[:, 1]) & (pts[:, 1] < g.z_lines[j + 1]))
+    assert np.all(ok[inside]) and i.min() == 0 and i.max() == 7 and j.max() == 4
+    assert np.allclose(g.column_centres(), 0.5 * (g.x_lines[1:] + g.x_lines[:-1]))
+
+
+def test_seeded_markers_give_every_column_the_layer_depth():
+    """k x k or more markers per cell, all of one area; the footprint kernel and the count
+    give a seeded layer its depth in every column (mass-consistent: Σ h Δx = volume)."""
+    from femchute.markers import MarkerSet
+    g = _graded_grid()
+    m = MarkerSet.seed(g, 3, lambda x, z: z < 0.1)
+    counts = m.cell_counts(g).reshape(g.nx, g.nz)
+    assert counts[:, 0].min() >= 9
+    for h in (m.kernel_depth(g), m.kernel_depth(g, periodic=True), m.column_depth(g)):
+        assert np.sum(h * g.widths) == pytest.approx(m.volume, rel=1e-13)
+    # depth 0.1 is not a multiple of the lattice's vertical spacing: compare with its rows
+    d = m.volume / g.length
+    np.testing.assert_allclose(m.kernel_depth(g), d, rtol=1e-12)
+    m.positions[:, 0] = np.mod(m.positions[:, 0] + 0.123, 1.0)     # the layer moved
+    np.testing.assert_allclose(m.kernel_depth(g, periodic=True), d, rtol=1e-12)
+
+
+def test_a_marker_crossing_a_grading_change_keeps_rk2_accuracy():
+    """A Q2 velocity u = 0.2 + x², w = 0.05 (1 + z) (represented exactly on the graded grid)
+    carries a marker from x = 0.05 across x = 0.3, where the grading turns (cells 0.059 m
+    wide on its left, 0.086 m on its right, 0.148 m at x = 0), to x = 0.406: the position
+    equals that of the same midpoint rule in the exact field to round-off (location and
+    evaluation on the graded lattice add nothing), and its error against the exact path
+    x(t) = √0.2 tan(√0.2 t + atan(x₀/√0.2)), z(t) = (1 + z₀) e^{0.05 t} − 1 falls as Δt²:
+    measured orders 1.94, 1.97, 1.99 for Δt halved from T/10 to T/80.  The observed order of
+    a second-order error approaches 2 with an O(Δt) correction (here halving each time): the
+    order of the two smallest steps must lie within 0.1 of 2, seven times its measured
+    deficit and a tenth of what a first-order (lost) step would show."""
+    from femchute.discretisation import TaylorHoodQ2Q1
+    from femchute.markers import MarkerSet
+    g = _graded_grid()
+    disc = TaylorHoodQ2Q1(1.0, 0.25, 8, 5, xs=g.x_lines, zs=g.z_lines)
+    xv = disc.interpolate(lambda x, z: (0.2 + x * x, 0.05 * (1 + z)))
+
+    def exact_field(p):
+        return np.column_stack([0.2 + p[:, 0] ** 2, 0.05 * (1 + p[:, 1])])
+    T, x0, z0 = 1.4, 0.05, 0.01
+    c = np.sqrt(0.2)
+    exact = np.array([c * np.tan(c * T + np.arctan(x0 / c)), (1 + z0) * np.exp(0.05 * T) - 1])
+    assert x0 < 0.3 < exact[0] < 1.0
+    errors = []
+    for n in (10, 20, 40, 80):
+        m = MarkerSet([[x0, z0]], 1.0)
+        ref = MarkerSet([[x0, z0]], 1.0)
+        for _ in range(n):
+            m.advect(lambda p: disc.velocity_at(xv, p), T / n, grid=g)
+            ref.advect(exact_field, T / n)
+        assert np.max(np.abs(m.positions - ref.positions)) < 1e-13
+        errors.append(np.max(np.abs(m.positions[0] - exact)))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert abs(orders[-1] - 2.0) < 0.1, (errors, orders)
+
+
+CASES = ROOT / "cases" / "release"
+G = 9.81
+#: x graded towards x = 0.07 from both sides, z towards the bed; the release depths are not
+#: whole numbers of cells on either grid
+POOL_GRADING = ["mesh.x_breaks=[0.07]", "mesh.x_cells=[4,6]", "mesh.x_ratios=[0.4,2.0]",
+                "mesh.z_ratios=[3.0]"]
+LAYER_GRADING = ["mesh.x_ratios=[2.0]", "mesh.z_ratios=[3.0]"]
+
+
+def _build(name, overrides):
+    from femchute.simulation import build
+    return build(load_case(CASES / f"{name}.toml", overrides))
+
+
+def _bed_pressure(sim):
+    xs = sim.grid.column_centres()
+    return sim.disc.pressure_at(sim.x, np.column_stack([xs, np.zeros_like(xs)]))
+
+
+# The three release layers are exact in the discrete space on any grid: a flat surface at the
+# markers' depth (the footprint kernel gives it in every column), cut rows integrated exactly
+# (flat cut: polynomial rule), the hydrostatic pressure and the film's quadratic velocity
+# lie in Q1 and Q2.  What is left is round-off (measured 1e-15 to 1e-11) and, for the film,
+# the e^-32 transient of the uniform-grid test: the bounds are those of tests/test_cut_pairs.py.
+def test_still_pool_stays_at_rest_with_its_bed_pressure_on_a_graded_mesh():
+    sim = _build("still-pool", POOL_GRADING)
+    sim.run()
+    assert sim.steps >= 100 and sim.grid.graded
+    np.testing.assert_allclose(sim.column_depth(), 0.0437, rtol=1e-12)
+    assert np.max(np.abs(sim.x[:sim.disc.n_velocity])) < 1e-8
+    assert np.max(np.abs(_bed_pressure(sim) / (G * 0.0437) - 1)) < 1e-10
+
+
+def test_nusselt_film_has_its_surface_velocity_on_a_graded_mesh():
+    import math
+    sim = _build("nusselt-film", LAYER_GRADING)
+    sim.run()
+    h = 0.00874
+    exact = G * math.sin(math.radians(10.0)) * h**2 / (2 * 0.01)
+    xs = sim.grid.column_centres()
+    u = sim.disc.velocity_at(sim.x, np.column_stack([xs, sim.column_depth()]))[:, 0]
+    assert np.max(np.abs(u / exact - 1)) < 1e-6
+
+
+def test_coulomb_layer_slides_with_the_exact_acceleration_on_a_graded_mesh():
+    """Mean acceleration g (sin ζ − tan δ cos ζ) and p_bed = g cos ζ h (bounds 5e-3 as on the
+    uniform grid; measured 5e-13 and 5e-14)."""
+    import math
+    sim = _build("coulomb-slide", LAYER_GRADING)
+    zeta, delta, h = math.radians(45.0), math.radians(25.0), 0.00874
+    ts, um = [0.0], [1.0]
+    while sim.t < 0.05 - 1e-12:
+        sim.time_step(sim.loop.aligned_dt(sim.stable_dt()))
+        ts.append(sim.t)
+        um.append(sim.diagnostics.profiles(sim.x, np.array([0.02]), np.array([h]))["u_mean"][0])
+    a = np.polyfit(ts[1:], um[1:], 1)[0]
+    assert a == pytest.approx(G * (math.sin(zeta) - math.tan(delta) * math.cos(zeta)),
+                              rel=5e-3)
+    np.testing.assert_allclose(_bed_pressure(sim), G * math.cos(zeta) * h, rtol=5e-3)
