@@ -2,9 +2,13 @@
 
 The case runs on L meshes, level k with nx = round(nx₀ rᵏ), nz = round(nz₀ rᵏ) (markers per
 cell kept, so the marker density grows with the mesh), each in ``OUT/level-k/`` (a rerun skips
-finished levels).  For each scalar output (femchute.sweep.run_scalars: channel-mean depth,
-γ̄ at x̂ = 0.5, ū at the outlet, h, ū, u_surf, u_b at x̂ = 0.5) and each triple of successive
-levels (f₃ coarse, f₂, f₁ fine; refinement ratios r₃₂, r₂₁ from the actual nx):
+finished levels).  A graded mesh keeps its grading: each segment's cell count is scaled with
+nx or nz (breakpoints and ratios kept, so the levels sample one map; :func:`level_overrides`),
+and the refinement ratio of the analysis is the cell-count ratio (``dx`` in levels.csv is
+length/nx, the mean column width).
+For each scalar output (femchute.sweep.run_scalars: channel-mean depth, γ̄ at x̂ = 0.5,
+ū at the outlet, h, ū, u_surf, u_b at x̂ = 0.5) and each triple of successive levels
+(f₃ coarse, f₂, f₁ fine; refinement ratios r₃₂, r₂₁ from the actual nx):
 
     observed order  p = ln((f₃ − f₂)/(f₂ − f₁)) / ln r      (equal ratios; Celik et al. 2008's
                     fixed-point form for unequal ones), from |ratio| when it oscillates
@@ -176,6 +180,20 @@ def level_meshes(nx0, nz0, levels, ratio):
             for k in range(levels)]
 
 
+def level_overrides(base, nx, nz) -> list[str]:
+    """The ``--set`` items of one level: nx and nz, and on a graded mesh the segments' cell
+    counts scaled with them (femchute.grading.refine_cells), so a level refines the same
+    grading (the same geometric map per segment; breakpoints and ratios kept)."""
+    from .grading import refine_cells
+    out = [f"mesh.nx={nx}", f"mesh.nz={nz}"]
+    m = base.mesh
+    for axis, n_old, n_new in (("x", m.nx, nx), ("z", m.nz, nz)):
+        cells = refine_cells(getattr(m, f"{axis}_cells"), n_old, n_new)
+        if cells is not None:
+            out.append(f"mesh.{axis}_cells=[{','.join(str(c) for c in cells)}]")
+    return out
+
+
 def run_levels(case_path, levels, ratio, out_dir, overrides=None, workers=1, stream=None):
     """Run (or reuse) the levels; returns [(level dir, nx, nz)]."""
     from .sweep import finished, run_variant
@@ -195,7 +213,7 @@ def run_levels(case_path, levels, ratio, out_dir, overrides=None, workers=1, str
         t0 = time.perf_counter()
         print(f"level {k}: {nx} x {nz} cells ...", file=stream, flush=True)
         res = run_variant(str(Path(case_path).resolve()),
-                          overrides + [f"mesh.nx={nx}", f"mesh.nz={nz}"], str(d), f"level-{k}")
+                          overrides + level_overrides(base, nx, nz), str(d), f"level-{k}")
         print(f"level {k}: {res.get('status')} in {time.perf_counter() - t0:.1f} s"
               + (f": {res['message']}" if res.get("message") else ""), file=stream, flush=True)
     return dirs

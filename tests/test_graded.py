@@ -306,3 +306,63 @@ def test_coulomb_layer_slides_with_the_exact_acceleration_on_a_graded_mesh():
     assert a == pytest.approx(G * (math.sin(zeta) - math.tan(delta) * math.cos(zeta)),
                               rel=5e-3)
     np.testing.assert_allclose(_bed_pressure(sim), G * math.cos(zeta) * h, rtol=5e-3)
+
+
+# ------------------------------------------------- commands: converge, check, the FD reference
+CHUTE = ROOT / "cases" / "paper" / "coulomb-d25-coarse.toml"
+CHUTE_GRADING = ["mesh.x_breaks=[0.2]", "mesh.x_cells=[20,30]", "mesh.x_ratios=[0.3,3.0]",
+                 "mesh.z_breaks=[0.15]", "mesh.z_cells=[9,3]", "mesh.z_ratios=[3.0,1.0]"]
+
+
+def test_converge_levels_refine_the_same_grading():
+    from femchute.convergence import level_meshes, level_overrides
+    base = load_case(CHUTE, CHUTE_GRADING)
+    (nx1, nz1), (nx2, nz2) = level_meshes(base.mesh.nx, base.mesh.nz, 3, 2.0)[1:]
+    assert level_overrides(base, nx1, nz1) == ["mesh.nx=100", "mesh.nz=24",
+                                               "mesh.x_cells=[40,60]", "mesh.z_cells=[18,6]"]
+    fine = load_case(CHUTE, CHUTE_GRADING + level_overrides(base, nx2, nz2))
+    xs0, zs0 = mesh_lines(base)
+    xs2, zs2 = mesh_lines(fine)
+    # ratio 4 in the counts: every line of the coarse level is a line of the fine one
+    np.testing.assert_allclose(xs2[::4], xs0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(zs2[::4], zs0, rtol=0, atol=1e-15)
+
+
+def test_check_estimates_the_step_of_the_smallest_column():
+    from femchute.estimate import estimate
+    uniform, graded = load_case(CHUTE), load_case(CHUTE, CHUTE_GRADING)
+    xs, _ = mesh_lines(graded)
+    assert graded.time.cfl * np.diff(xs).min() / 0.9 < graded.time.dt_max
+    assert estimate(graded).dt == pytest.approx(graded.time.cfl * np.diff(xs).min() / 0.9)
+    assert estimate(graded).steps > estimate(uniform).steps
+
+
+def test_the_fd_reference_refuses_a_graded_mesh():
+    from verification.solver import check_supported
+    with pytest.raises(CaseError, match="the FD reference runs on a uniform staggered grid") as e:
+        check_supported(load_case(CHUTE, CHUTE_GRADING))
+    assert "\n" not in str(e.value)
+
+
+def test_a_graded_chute_runs_and_writes_its_columns(tmp_path):
+    """A short graded chute through the command line: outputs on the non-uniform columns
+    (profiles' x the column centres, the fields' vertices the grid lines), the mass balance
+    closed within the injector's bound."""
+    import json
+    import subprocess
+    import sys
+    from femchute.io import read_csv
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "femchute.cli", "run", str(CHUTE), "--out", str(out),
+            "--set", "time.end=0.1", "--set", "output.every=0.05"]
+    for item in CHUTE_GRADING:
+        args += ["--set", item]
+    subprocess.run(args, check=True, capture_output=True)
+    xs, _ = mesh_lines(load_case(CHUTE, CHUTE_GRADING))
+    prof = read_csv(out / "profiles.csv")
+    last = prof["t"] == prof["t"].max()
+    np.testing.assert_allclose(prof["x"][last], 0.5 * (xs[1:] + xs[:-1]), rtol=1e-12)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "finished"
+    mb = summary["mass_balance"]
+    assert abs(mb["error"]) <= mb["bound_injection"]

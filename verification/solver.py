@@ -29,7 +29,8 @@ GAMMA = 0.5
 
 def check_supported(case) -> None:
     """The FD reference is the paper's scheme: a Bingham material on a no-slip, free-slip or
-    Coulomb bed, kinds chute and layer; anything else is a one-line CaseError."""
+    Coulomb bed, kinds chute and layer, on a uniform grid; anything else is a one-line
+    CaseError."""
     from femchute.cases import CaseError
     rheology = getattr(case.material, "rheology", "bingham") or "bingham"
     if rheology != "bingham":
@@ -41,6 +42,11 @@ def check_supported(case) -> None:
     if case.kind not in ("chute", "layer"):
         raise CaseError(f"case.kind = {case.kind!r}: the FD reference runs 'chute' and "
                         "'layer' cases only")
+    from femchute.grading import is_graded
+    if is_graded(case):
+        raise CaseError("mesh.x_breaks/x_ratios/z_breaks/z_ratios: the FD reference runs on "
+                        "a uniform staggered grid only (its stencils, eq. (20)'s half-cell "
+                        "bed pressure and the marker cell logic assume equal spacing)")
 
 
 class FDSolver:
