@@ -627,11 +627,18 @@ def _parse_value(text: str):
         return text
 
 
+#: TOML basic-string escapes; other control characters are written as \\uXXXX
+_TOML_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n",
+                 "\f": "\\f", "\r": "\\r"}
+
+
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return '"' + "".join(_TOML_ESCAPES.get(c) or (f"\\u{ord(c):04x}" if ord(c) < 0x20
+                                                      or ord(c) == 0x7f else c)
+                             for c in v) + '"'
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else
                                                   ("inf" if v > 0 else "-inf"))
@@ -672,7 +679,8 @@ def apply_overrides(case: Case, overrides: list[str]) -> Case:
 
 def case_to_toml(case: Case) -> str:
     """The resolved case (defaults and overrides included) as TOML text."""
-    lines = [f"# resolved case{' from ' + case.source if case.source else ''}"]
+    source = "".join(c if c.isprintable() else repr(c)[1:-1] for c in case.source)
+    lines = [f"# resolved case{' from ' + source if source else ''}"]
     for sec, table in case.to_dict().items():
         lines.append(f"\n[{sec}]")
         for k, v in table.items():

@@ -48,6 +48,10 @@ LEGACY_NAMES = ("checkpoint.pkl",)
 #: case keys a resume may change (a key equal to one or starting with one ending in '.')
 RESUMABLE_KEYS = ("time.end", "output.")
 _META = "meta.json"
+#: largest meta.json read (bytes): a real one is a few kB (the tree and the case text)
+MAX_META_BYTES = 4 << 20
+#: deepest nesting of a checkpoint's tree (a real one: below 10)
+MAX_DEPTH = 48
 _TAGS = ("dict", "list", "tuple", "array", "scalar", "bytes", "float")
 
 
@@ -85,16 +89,20 @@ def encode_tree(obj, arrays: dict, path: str = ""):
     raise TypeError(f"checkpoint: cannot store a {type(obj).__name__} at {path or '/'}")
 
 
-def decode_tree(node, arrays: dict, path: str = "/"):
-    """The value of a JSON node of :func:`encode_tree`; a ValueError names a bad node."""
+def decode_tree(node, arrays: dict, path: str = "/", depth: int = 0):
+    """The value of a JSON node of :func:`encode_tree`; a ValueError names a bad node (or a
+    tree nested deeper than :data:`MAX_DEPTH`)."""
+    if depth > MAX_DEPTH:
+        raise ValueError(f"tree nested deeper than {MAX_DEPTH} levels (at {path[:80]})")
+    depth += 1
     if node is None or isinstance(node, (bool, int, float, str)):
         return node
     if isinstance(node, dict) and len(node) == 1 and next(iter(node)) in _TAGS:
         tag, value = next(iter(node.items()))
         if tag == "dict" and isinstance(value, dict):
-            return {k: decode_tree(v, arrays, f"{path}{k}/") for k, v in value.items()}
+            return {k: decode_tree(v, arrays, f"{path}{k}/", depth) for k, v in value.items()}
         if tag in ("list", "tuple") and isinstance(value, list):
-            items = [decode_tree(v, arrays, f"{path}{i}/") for i, v in enumerate(value)]
+            items = [decode_tree(v, arrays, f"{path}{i}/", depth) for i, v in enumerate(value)]
             return items if tag == "list" else tuple(items)
         if tag in ("array", "scalar") and isinstance(value, str):
             if value not in arrays:
@@ -138,30 +146,56 @@ def read_checkpoint(path: str | Path) -> tuple[dict, object]:
     path = Path(path)
     try:
         with zipfile.ZipFile(path) as zf:
-            meta = json.loads(zf.read(_META).decode("utf-8"))
+            meta = json.loads(_read_meta(zf, path.stat().st_size).decode("utf-8"))
             if not isinstance(meta, dict):
                 raise ValueError(f"{_META} is not a JSON object")
             if meta.get("format") != FORMAT:
                 raise CheckpointError(f"{path}: checkpoint format {meta.get('format')!r}, this "
                                       f"femchute reads format {FORMAT}; start the run again")
-            arrays = {info.filename[:-4]: _read_member(zf, info) for info in zf.infolist()
-                      if info.filename.endswith(".npy")}
+            size = path.stat().st_size
+            arrays = {info.filename[:-4]: _read_member(zf, info, size)
+                      for info in zf.infolist() if info.filename.endswith(".npy")}
             state = decode_tree(meta.get("tree"), arrays)
     except CheckpointError:
         raise
     except KeyError:
         raise CheckpointError(f"{path}: not a femchute checkpoint (no {_META})") from None
+    except RecursionError:
+        raise CheckpointError(f"{path}: not a readable femchute checkpoint ({_META} nested "
+                              "too deeply)") from None
     except (OSError, ValueError, EOFError, UnicodeDecodeError, zipfile.BadZipFile) as exc:
         raise CheckpointError(f"{path}: not a readable femchute checkpoint "
                               f"({_one_line(exc)})") from None
     return meta, state
 
 
-def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
-    """One array of the zip, refused unless stored uncompressed with no more elements than
-    its bytes hold (a crafted header cannot make it allocate more than the file's size)."""
+def _check_stored(info: zipfile.ZipInfo, archive_size: int) -> None:
+    """A ValueError unless a member is stored uncompressed with the size the archive can
+    hold (its declared size is what reading it may allocate)."""
     if info.compress_type != zipfile.ZIP_STORED:
         raise ValueError(f"{info.filename} is compressed")
+    if info.file_size != info.compress_size or info.file_size > archive_size:
+        raise ValueError(f"{info.filename}: declared size {info.file_size} bytes is not what "
+                         "the file holds")
+
+
+def _read_meta(zf: zipfile.ZipFile, archive_size: int) -> bytes:
+    """meta.json, refused (before it is read) when compressed or larger than
+    :data:`MAX_META_BYTES`."""
+    info = zf.getinfo(_META)
+    _check_stored(info, archive_size)
+    if info.file_size > MAX_META_BYTES:
+        raise ValueError(f"{_META} of {info.file_size} bytes is larger than a checkpoint's "
+                         f"({MAX_META_BYTES} at most)")
+    with zf.open(info) as fh:
+        return fh.read(MAX_META_BYTES + 1)
+
+
+def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo,
+                 archive_size: int | None = None) -> np.ndarray:
+    """One array of the zip, refused unless stored uncompressed with no more elements than
+    its bytes hold (a crafted header cannot make it allocate more than the file's size)."""
+    _check_stored(info, archive_size if archive_size is not None else info.file_size)
     fmt = np.lib.format
     with zf.open(info) as fh:
         version = fmt.read_magic(fh)
@@ -221,6 +255,9 @@ def verify(meta: dict, case, path: Path, case_path: Path) -> None:
                 f"{path} belongs to another case: {key} = {old!r} in the checkpoint, {new!r} "
                 f"in {case_path}{more}; only time.end and output.* may change on --resume")
     t = meta.get("t")
-    if isinstance(t, (int, float)) and case.time.end < t * (1 - 1e-12):
+    if not isinstance(t, (int, float)) or isinstance(t, bool) or not math.isfinite(t) or t < 0:
+        raise CheckpointError(f"{path}: damaged (its time t = {t!r} is not a finite time "
+                              ">= 0)")
+    if case.time.end < t * (1 - 1e-12):
         raise CheckpointError(f"time.end = {case.time.end!r} s is before the checkpoint's time "
                               f"t = {t:.6g} s; give a later time.end")

@@ -24,7 +24,7 @@ _COMMAND_CANDIDATES = ("femchute.plots", "femchute.sweep", "femchute.convergence
 def _parser() -> argparse.ArgumentParser:
     import importlib
     import importlib.util
-    ap = argparse.ArgumentParser(prog="femchute", description=__doc__.split("\n")[0])
+    ap = OneLineParser(prog="femchute", description=__doc__.split("\n")[0])
     ap.add_argument("--debug", action="store_true",
                     help="show the traceback of an error (and log to stderr)")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -206,17 +206,56 @@ def _main(argv: list[str]) -> int:
         return _error(str(exc), 2)
 
 
-class _SigintSeen:
-    """The SIGINT handler of ``main``: raises KeyboardInterrupt as Python's does, and
-    remembers the signal (a library that turns the KeyboardInterrupt of an interrupted
-    import into another error still gives exit code 130)."""
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line on stderr (``PROG: error: ...``,
+    exit code 2) instead of the usage followed by the error; ``-h`` still prints the help."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (-h for help)\n")
+
+
+class _SignalSeen:
+    """The SIGINT/SIGTERM handler of ``main``: raises KeyboardInterrupt as Python's does for
+    SIGINT, and remembers the signal (a library that turns the KeyboardInterrupt of an
+    interrupted import into another error still gives exit code 130, SIGTERM 143)."""
 
     def __init__(self):
         self.seen = False
+        self.signum: int | None = None
 
     def __call__(self, signum, frame):
         self.seen = True
+        self.signum = signum
         raise KeyboardInterrupt
+
+
+#: exit code of an interrupt by a signal: Ctrl-C (SIGINT) 130, SIGTERM 143
+def interrupt_code(signum) -> int:
+    import signal
+    return 143 if signum == signal.SIGTERM else 130
+
+
+class signals_as_interrupts:
+    """While active (in the main thread): SIGINT and SIGTERM raise KeyboardInterrupt and
+    are remembered (``signum``).  The time loop takes the first of either as a request to
+    stop after the step (femchute.loop.InterruptFlag)."""
+
+    def __enter__(self) -> _SignalSeen:
+        import signal
+        import threading
+        self.seen = _SignalSeen()
+        self.previous = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                if signal.getsignal(sig) in (signal.default_int_handler, signal.SIG_DFL):
+                    self.previous[sig] = signal.signal(sig, self.seen)
+        return self.seen
+
+    def __exit__(self, *exc):
+        import signal
+        for sig, old in self.previous.items():
+            signal.signal(sig, old)
+        return False
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -224,31 +263,31 @@ def main(argv: list[str] | None = None) -> int:
     interrupt, the traceback too with ``--debug``."""
     global _DEBUG
     import signal
-    import threading
+    from .loop import last_signal
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = _DEBUG = "--debug" in argv
-    sigint = _SigintSeen()
-    ours = (threading.current_thread() is threading.main_thread()
-            and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
-    previous = signal.signal(signal.SIGINT, sigint) if ours else None
-    try:
-        return _main(argv)
-    except KeyboardInterrupt:
-        if debug:
-            import traceback
-            traceback.print_exc()
-        print("femchute: interrupted during start-up (nothing to resume yet)", file=sys.stderr)
-        return 130
-    except Exception as exc:
-        if sigint.seen:
-            print(f"femchute: interrupted during start-up ({type(exc).__name__})",
-                  file=sys.stderr)
-            return 130
-        return _error(f"unexpected {type(exc).__name__}: {_one_line(exc)} (--debug shows the "
-                      "traceback)", 1)
-    finally:
-        if ours:
-            signal.signal(signal.SIGINT, previous)
+    with signals_as_interrupts() as seen:
+        last_signal.clear()
+        try:
+            code = _main(argv)
+        except KeyboardInterrupt:
+            if debug:
+                import traceback
+                traceback.print_exc()
+            code = interrupt_code(seen.signum)
+            print(f"femchute: {'terminated' if code == 143 else 'interrupted'} during "
+                  "start-up (nothing to resume yet)", file=sys.stderr)
+            return code
+        except Exception as exc:
+            if seen.seen:
+                print(f"femchute: interrupted during start-up ({type(exc).__name__})",
+                      file=sys.stderr)
+                return interrupt_code(seen.signum)
+            return _error(f"unexpected {type(exc).__name__}: {_one_line(exc)} (--debug shows "
+                          "the traceback)", 1)
+        if code == 130 and last_signal.get() == signal.SIGTERM:
+            return 143
+        return code
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ scales (29), :mod:`femchute.scales` (docs/theory-model.md).
 from __future__ import annotations
 
 import csv
+import errno
 import functools
 import io
 import json
@@ -84,6 +85,39 @@ def atomic_write(path: str | Path, data: str | bytes) -> None:
         raise
 
 
+def open_append(path: str | Path):
+    """A text file (UTF-8) opened for appending, created if missing, without following a
+    symbolic link planted under its name (``O_NOFOLLOW``); an OSError names the file when it
+    is a link or not a regular file."""
+    import stat
+    flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+    try:
+        fd = os.open(path, flags, 0o666)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise OSError(exc.errno, "a symbolic link (not written through)", str(path)) \
+                from None
+        raise
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise OSError(errno.EINVAL, "not a regular file (not written)", str(path))
+    return os.fdopen(fd, "a", encoding="utf-8")
+
+
+def check_regular(path: str | Path) -> None:
+    """An OSError naming ``path`` when it exists as something other than a regular file (a
+    symbolic link, a FIFO, a directory): a file femchute would open for writing in place."""
+    import stat
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    if stat.S_ISLNK(mode):
+        raise OSError(errno.ELOOP, "a symbolic link (not written through)", str(path))
+    if not stat.S_ISREG(mode):
+        raise OSError(errno.EINVAL, "not a regular file (not written)", str(path))
+
+
 #: the files a run writes into its directory (``--force`` removes these and nothing else,
 #: with the temporary files ``.NAME.*.tmp`` of an interrupted write)
 RUN_FILES = ("case.toml", "summary.json", "profiles.csv", "stations.csv", "timeseries.csv",
@@ -131,6 +165,12 @@ def prepare_run_directory(path: str | Path, force: bool = False) -> Path:
                 (path / "checkpoint.npz").exists() else "")
         raise RunDirectoryError(f"{path} already holds a run (status '{status}'); use --force "
                                 f"to overwrite{hint} or --out to choose another directory")
+    taken = [name for name in RUN_FILES if os.path.lexists(path / name)]
+    if taken and not force:
+        raise RunDirectoryError(f"{path} holds {', '.join(taken[:3])}"
+                                f"{' and more' if len(taken) > 3 else ''}, which a run would "
+                                "replace (no run of femchute's is there); use --force to "
+                                "replace them or --out to choose another directory")
     remove_run_files(path)
     return path
 
@@ -250,13 +290,16 @@ class FieldWriter:
     XDMF = "fields.xdmf"
 
     def __init__(self, directory: str | Path, points: np.ndarray, quads: np.ndarray,
-                 slots: int = 16, keep: int | None = None):
+                 slots: int = 16, keep: int | None = None, run_id: str | None = None,
+                 until: float | None = None):
         self.dir = Path(directory)
         self.path = self.dir / self.XDMF
         self.h5_path = self.dir / self.H5
         self.points = np.column_stack([np.asarray(points, dtype=float), np.zeros(len(points))])
         self.quads = np.asarray(quads)
         self.slots_hint = max(int(slots), 1)
+        self.run_id = run_id
+        self.until = until                      # (resume: the checkpoint's time)
         self.slots = 0
         self.layout: list | None = None          # [(name, center, shape, dtype str)]
         self.times: list[float] = []
@@ -274,6 +317,7 @@ class FieldWriter:
     def _continue(self, keep: int) -> None:
         import h5py
         try:
+            check_regular(self.h5_path)
             self._h5 = h5py.File(self.h5_path, "r+", libver="earliest")
             self.layout = [(n, c, tuple(shape), d) for n, c, shape, d in
                            json.loads(self._h5.attrs["femchute_layout"])]
@@ -283,11 +327,28 @@ class FieldWriter:
             self.close()
             raise RunDirectoryError(f"{self.h5_path}: cannot continue its fields ("
                                     f"{' '.join(str(exc).split())[:120]})") from None
-        if len(self.times) < keep:
+        times = np.asarray(self.times)
+        if len(self.times) < keep or not np.all(np.isfinite(times)) or \
+                np.any(np.diff(times) <= 0) or (self.until is not None and len(times) and
+                                                times[-1] > self.until * (1 + 1e-12)):
             self.close()
-            raise RunDirectoryError(f"{self.h5_path}: has {self.slots} field steps, the "
-                                    f"checkpoint {keep}")
+            raise RunDirectoryError(f"{self.h5_path}: does not hold the checkpoint's "
+                                    f"fields_written = {keep} field steps (it has "
+                                    f"{self.slots} slots; the times of the first {keep} are "
+                                    "not those of a run up to the checkpoint)")
         self._write_xdmf()
+
+    @staticmethod
+    def read_run_id(h5_path) -> str | None:
+        """The run id a fields.h5 was written with (None: none, or not readable)."""
+        import h5py
+        try:
+            with h5py.File(h5_path, "r") as f:
+                value = f.attrs.get("femchute_run_id")
+        except (OSError, KeyError, ValueError):
+            return None
+        return value.decode() if isinstance(value, bytes) else (
+            str(value) if value is not None else None)
 
     def _names(self, k: int) -> list[str]:
         n = len(self.layout)
@@ -298,11 +359,15 @@ class FieldWriter:
         temporary file renamed over the old one."""
         import h5py
         tmp = self.dir / f".{self.H5}.{os.getpid()}.tmp"
+        tmp.unlink(missing_ok=True)          # (a link planted there is removed, not followed)
         try:
-            with h5py.File(tmp, "w", libver="earliest") as f:
+            # "x": created exclusively (O_EXCL), so a link planted meanwhile is never followed
+            with h5py.File(tmp, "x", libver="earliest") as f:
                 f.attrs["femchute_layout"] = json.dumps([[n, c, list(shape), d] for n, c, shape, d
                                                          in self.layout])
                 f.attrs["femchute_slots"] = slots
+                if self.run_id is not None:
+                    f.attrs["femchute_run_id"] = self.run_id
                 f.create_dataset("data0", data=self.points, track_times=False)
                 f.create_dataset("data1", data=self.quads, track_times=False)
                 _allocate(f, "times", (slots,), "<f8")[:len(self.times)] = self.times
@@ -401,7 +466,7 @@ SUMMARY_KEYS = ("status", "message", "solver", "scheme", "time_scheme", "linear_
 #: (the stick bed law), ``x_front`` (the flow front), ``details`` (a dict of what only one
 #: solver has)
 SUMMARY_OPTIONAL_KEYS = ("markers", "active_set_unconverged_steps", "x_front", "h_max",
-                         "details")
+                         "details", "run_id")
 #: keys of every summary's ``mass_balance`` (m² per unit width; more are allowed, e.g. the
 #: FEM's ``injected`` and ``bound_injection``, the FD's ``pending``)
 MASS_BALANCE_KEYS = ("inflow", "outflow", "escaped", "in_domain", "initial", "error",

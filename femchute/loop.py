@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 __all__ = ["SimulationError", "TimeInterval", "EveryStep", "Callback", "TimeLoop",
-           "InterruptFlag", "StopRequested", "sigint_deferred"]
+           "InterruptFlag", "StopRequested", "sigint_deferred", "last_signal"]
 
 log = logging.getLogger(__name__)
 
@@ -175,46 +175,84 @@ class TimeLoop:
                     "s: outputs more frequent than the steps allow")
 
 
+class _LastSignal:
+    """The signal (SIGINT or SIGTERM) that last stopped a time loop of this process, for the
+    exit code of the command line (130 or 143)."""
+
+    def __init__(self):
+        self.signum: int | None = None
+
+    def set(self, signum: int) -> None:
+        self.signum = signum
+
+    def get(self) -> int | None:
+        return self.signum
+
+    def clear(self) -> None:
+        self.signum = None
+
+
+last_signal = _LastSignal()
+
+#: the signals a time loop stops on: Ctrl-C, and SIGTERM (what schedulers and ``kill`` send)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
 class InterruptFlag:
-    """While active, the first SIGINT only sets ``requested`` (the loop stops after the step
-    with :class:`StopRequested`); a second one raises a plain KeyboardInterrupt at once, maybe
-    in the middle of a step (nothing may checkpoint that state).  Outside the main thread it
-    does nothing."""
+    """While active, the first SIGINT or SIGTERM only sets ``requested`` (the loop stops
+    after the step with :class:`StopRequested`); a second one raises a plain
+    KeyboardInterrupt at once, maybe in the middle of a step (nothing may checkpoint that
+    state).  Outside the main thread it does nothing.  A SIGTERM whose handler is not the
+    default (someone else handles it) is left alone."""
 
     def __init__(self):
         self.requested = False
-        self._old = None
+        self._old: dict = {}
 
     def _handler(self, signum, frame):
+        last_signal.set(signum)
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
-        log.info("Ctrl-C: stopping after this step")
+        log.info("%s: stopping after this step",
+                 "Ctrl-C" if signum == signal.SIGINT else "SIGTERM")
 
     def __enter__(self):
         self.requested = False
         if threading.current_thread() is threading.main_thread():
-            self._old = signal.signal(signal.SIGINT, self._handler)
+            for sig in STOP_SIGNALS:
+                if sig == signal.SIGINT or _ours(signal.getsignal(sig)):
+                    self._old[sig] = signal.signal(sig, self._handler)
         return self
 
     def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-            self._old = None
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
         return False
+
+
+def _ours(handler) -> bool:
+    """A SIGTERM handler a time loop may replace: the default, or femchute's own (which
+    raises KeyboardInterrupt, as the command line installs)."""
+    return handler in (signal.SIG_DFL, None) or type(handler).__name__ == "_SignalSeen"
 
 
 @contextlib.contextmanager
 def sigint_deferred():
-    """Hold Ctrl-C back while the block runs (the last writes of a run that is ending: its
-    checkpoint, tables and summary.json are not cut short); yields a list that gets one item
-    per SIGINT held back.  Outside the main thread it does nothing."""
+    """Hold Ctrl-C (and SIGTERM) back while the block runs (the last writes of a run that is
+    ending: its checkpoint, tables and summary.json are not cut short); yields a list that
+    gets one item per signal held back.  Outside the main thread it does nothing."""
     pending: list = []
     if threading.current_thread() is not threading.main_thread():
         yield pending
         return
-    old = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    old = {}
+    for sig in STOP_SIGNALS:
+        if sig == signal.SIGINT or _ours(signal.getsignal(sig)):
+            old[sig] = signal.signal(sig, lambda signum, frame: pending.append(signum))
     try:
         yield pending
     finally:
-        signal.signal(signal.SIGINT, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)

@@ -1,11 +1,15 @@
-"""One writer per run directory: an exclusive ``flock`` on ``DIR/run.lock`` (docs/outputs.md).
+"""One writer per run directory: an exclusive ``flock`` on the directory itself, with the
+holder's pid and host in ``DIR/run.lock`` (docs/outputs.md).
 
 ``femchute run`` (and ``--resume``, and the FD reference) holds the lock from before it looks
 at the directory until its last file is written; a second writer is refused with a one-line
-:class:`RunDirectoryBusy` naming the holder's pid.  The kernel releases a ``flock`` when its
-process dies (even by kill -9), so a lock file left by a dead process is *stale*: the next
-writer takes it over and says so in the log.  The pid in the file is informative only; the
-lock itself is what counts.
+:class:`RunDirectoryBusy` naming the holder's pid.  The lock is taken on the directory (an
+``O_DIRECTORY`` descriptor), not on a file in it, so removing ``run.lock`` does not release
+it.  The kernel releases a ``flock`` when its process dies (even by kill -9), so a
+``run.lock`` left by a dead process is *stale*: the next writer takes over and says so in the
+log.  ``run.lock`` is informative only: it is written through a temporary file and renamed
+(a symbolic link planted under that name is replaced, never followed) and read without
+following links.
 
     with RunLock(directory):
         ...                      # write the run directory
@@ -17,15 +21,16 @@ import fcntl
 import logging
 import os
 import socket
+import stat
 from pathlib import Path
 
-from .io import RunDirectoryError
+from .io import RunDirectoryError, atomic_write
 
-__all__ = ["RunLock", "RunDirectoryBusy", "LOCK_NAME"]
+__all__ = ["RunLock", "RunDirectoryBusy", "LOCK_NAME", "read_regular"]
 
 log = logging.getLogger(__name__)
 
-#: the lock file in a run directory
+#: the file naming the holder of a run directory's lock
 LOCK_NAME = "run.lock"
 
 
@@ -44,12 +49,30 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def _read_holder(fd: int) -> tuple[int | None, str]:
-    """(pid, host) written in an open lock file; (None, "") when it holds none."""
+def read_regular(path: str | Path, limit: int) -> bytes | None:
+    """At most ``limit`` bytes of ``path`` if it is a regular file (not a link, a FIFO or a
+    device: opened with ``O_NOFOLLOW | O_NONBLOCK``), else None."""
     try:
-        text = os.pread(fd, 256, 0).decode("utf-8", "replace").split()
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return None
+        return os.pread(fd, limit, 0)
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+
+
+def _read_holder(path: Path) -> tuple[int | None, str]:
+    """(pid, host) written in a lock file; (None, "") when it holds none."""
+    data = read_regular(path, 256)
+    try:
+        text = data.decode("utf-8", "replace").split()
         return int(text[0]), (text[1] if len(text) > 1 else "")
-    except (OSError, ValueError, IndexError):
+    except (AttributeError, ValueError, IndexError):
         return None, ""
 
 
@@ -57,14 +80,18 @@ class RunLock:
     """The exclusive lock of a run directory (see the module docstring).
 
     :meth:`acquire` raises :class:`RunDirectoryBusy` when another process holds it and a
-    :class:`~femchute.io.RunDirectoryError` when the directory cannot be written; ``stale_pid``
-    is the pid of a dead holder whose lock file was taken over (else None)."""
+    :class:`~femchute.io.RunDirectoryError` when the directory cannot be opened or written;
+    ``stale_pid`` is the pid of a dead holder whose lock file was taken over (else None).
+    ``what`` names the writer in the refusal ("femchute run", "femchute sweep")."""
 
-    def __init__(self, directory: str | Path):
+    def __init__(self, directory: str | Path, name: str = LOCK_NAME,
+                 what: str = "femchute run"):
         self.dir = Path(directory)
-        self.path = self.dir / LOCK_NAME
+        self.path = self.dir / name
+        self.what = what
         self.fd: int | None = None
         self.stale_pid: int | None = None
+        self._ino: int | None = None
 
     def __enter__(self):
         return self.acquire()
@@ -73,52 +100,39 @@ class RunLock:
         self.release()
         return False
 
-    def _open(self) -> int:
-        try:
-            return os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
-        except OSError as exc:
-            raise RunDirectoryError(f"{self.dir}: cannot write to the output directory "
-                                    f"({exc.strerror})") from None
-
     def acquire(self) -> "RunLock":
         """Take the lock (non-blocking) and write this process's pid into the lock file."""
-        for _ in range(100):
-            fd = self._open()
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as exc:
-                pid, host = _read_holder(fd)
-                os.close(fd)
-                if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                    raise RunDirectoryError(f"{self.path}: cannot lock ({exc.strerror})") \
-                        from None
-                who = "a process that has not yet written its pid"
-                if pid is not None:
-                    here = host in ("", socket.gethostname())
-                    who = f"pid {pid}" + ("" if here else f" on {host}")
-                raise RunDirectoryBusy(f"{self.dir} is in use by another femchute run ({who}); "
-                                       "wait for it to end or choose another --out") from None
-            if self._same_file(fd):
-                break
-            os.close(fd)                 # the holder removed the file meanwhile: take the new one
-        else:
-            raise RunDirectoryError(f"{self.path}: cannot lock (the lock file keeps changing)")
+        try:
+            fd = os.open(self.dir, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+        except OSError as exc:
+            raise RunDirectoryError(f"{self.dir}: cannot open the output directory "
+                                    f"({exc.strerror})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise RunDirectoryError(f"{self.dir}: cannot lock ({exc.strerror})") from None
+            pid, host = _read_holder(self.path)
+            who = "a process whose pid is not (or no longer) in its lock file"
+            if pid is not None:
+                here = host in ("", socket.gethostname())
+                who = f"pid {pid}" + ("" if here else f" on {host}")
+            raise RunDirectoryBusy(f"{self.dir} is in use by another {self.what} ({who}); "
+                                   "wait for it to end or choose another --out") from None
         self.fd = fd
-        self._note_stale()
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
+        try:
+            self._note_stale()
+            atomic_write(self.path, f"{os.getpid()} {socket.gethostname()}\n")
+            self._ino = os.lstat(self.path).st_ino
+        except OSError as exc:
+            self.release()
+            raise RunDirectoryError(f"{self.path}: cannot write the lock file "
+                                    f"({exc.strerror})") from None
         return self
 
-    def _same_file(self, fd: int) -> bool:
-        """The locked descriptor is still the file at :attr:`path` (not one unlinked by a
-        holder that released it between our open and our flock)."""
-        try:
-            return os.stat(self.path).st_ino == os.fstat(fd).st_ino
-        except FileNotFoundError:
-            return False
-
     def _note_stale(self) -> None:
-        pid, host = _read_holder(self.fd)
+        pid, host = _read_holder(self.path)
         if pid is None or pid == os.getpid():
             return
         self.stale_pid = pid
@@ -131,14 +145,16 @@ class RunLock:
         return self.fd is not None
 
     def release(self) -> None:
-        """Remove the lock file and release the lock (nothing if not held)."""
+        """Remove the lock file (if it is still the one written) and release the lock
+        (nothing if not held)."""
         if self.fd is None:
             return
         try:
-            if self._same_file(self.fd):
+            if self._ino is not None and os.lstat(self.path).st_ino == self._ino:
                 os.unlink(self.path)
         except OSError:
             pass
         finally:
             os.close(self.fd)
             self.fd = None
+            self._ino = None

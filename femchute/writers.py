@@ -18,8 +18,10 @@ looks at the directory until its last file is written.
 from __future__ import annotations
 
 import logging
+import math
 import platform
 import time
+import uuid
 from pathlib import Path, PurePath
 
 import numpy as np
@@ -29,7 +31,7 @@ from .cases import CaseError, case_to_toml
 from .checkpoint import (CHECKPOINT_NAME, FORMAT, LEGACY_NAMES, CheckpointError,
                          read_checkpoint, verify, write_checkpoint)
 from .io import (PROFILE_COLUMNS, STATION_COLUMNS, TIMESERIES_COLUMNS, FieldWriter,
-                 RunDirectoryError, Table, atomic_write, make_output_directory,
+                 RunDirectoryError, Table, atomic_write, make_output_directory, open_append,
                  prepare_run_directory, remove_run_files, write_json)
 from .loop import SimulationError, StopRequested, TimeInterval, TimeLoop, sigint_deferred
 from .rundir_lock import RunLock
@@ -64,12 +66,25 @@ def _os_message(exc: OSError) -> str:
     return f"cannot write {where}{exc.strerror or exc}"
 
 
-class _QuietFileHandler(logging.FileHandler):
-    """A file handler that drops a record it cannot write (a full disk) instead of printing a
-    traceback: the run's own error message says what failed."""
+class _QuietFileHandler(logging.StreamHandler):
+    """A handler appending to a file opened without following a link planted under its name
+    (:func:`femchute.io.open_append`); it drops a record it cannot write (a full disk)
+    instead of printing a traceback: the run's own error message says what failed."""
+
+    def __init__(self, path: Path):
+        super().__init__(open_append(path))
 
     def handleError(self, record) -> None:
         log.debug("run.log: a record could not be written")
+
+    def close(self) -> None:
+        try:
+            self.flush()
+            self.stream.close()
+        except OSError:
+            pass
+        finally:
+            super().close()
 
 
 class _RunLog:
@@ -79,7 +94,7 @@ class _RunLog:
     def __init__(self, path: Path):
         self.logger = logging.getLogger("femchute.run")
         self.logger.setLevel(logging.INFO)
-        self.handler = _QuietFileHandler(path, encoding="utf-8")
+        self.handler = _QuietFileHandler(path)
         self.handler.setFormatter(logging.Formatter("[%(asctime)s] %(message)s",
                                                     datefmt="%Y-%m-%dT%H:%M:%S"))
         key = str(path)
@@ -124,6 +139,15 @@ class RunWriter:
         self.dir = Path(out_dir)
         self.counters: dict | None = None
         self.checkpoint_t: float | None = None
+        #: field steps of fields.h5 that belong to the run while output.fields is off (a
+        #: resume with it off keeps those of its checkpoint for a later resume with it on)
+        self.fields_kept = 0
+        #: the run's identity, in its summary.json, fields.h5 and checkpoints: a checkpoint
+        #: of another run (even of the same case) is refused
+        self.run_id = uuid.uuid4().hex
+        #: wall time (s) of the run before this process's part (a resume: its checkpoint's)
+        self.wall_before = 0.0
+        self.wall0 = time.perf_counter()
         self.profiles = Table(PROFILE_COLUMNS)
         self.stations = Table(STATION_COLUMNS)
         self.series = Table(getattr(model, "series_columns", TIMESERIES_COLUMNS))
@@ -131,7 +155,9 @@ class RunWriter:
         try:
             keep = self._open(force, resume)
             self.fields = (FieldWriter(self.dir, *model.output_mesh(), slots=_slots(model.case),
-                                       keep=keep) if model.case.output.fields else None)
+                                       keep=keep, run_id=self.run_id,
+                                       until=self.checkpoint_t)
+                           if model.case.output.fields else None)
             atomic_write(self.dir / "case.toml", case_to_toml(model.case))
             self.run_log = _RunLog(self.dir / "run.log")
             if self.counters is None:
@@ -164,6 +190,7 @@ class RunWriter:
             meta, state = read_checkpoint(path)
             verify(meta, self.model.case, path, self.dir / "case.toml")
             keep = self._restore(path, meta, state)
+            self._check_identity(path, meta)
             remove_run_files(self.dir, temporary_only=True)
             return keep
         legacy = [self.dir / n for n in LEGACY_NAMES if (self.dir / n).is_file()]
@@ -228,7 +255,8 @@ class RunWriter:
         self._write_tables()
         if self.fields is not None:
             self.fields.write(m.t, *m.fields())
-        write_json(self.dir / "summary.json", m.summary("running", "", 0.0))
+        wall = time.perf_counter() - self.wall0
+        write_json(self.dir / "summary.json", self._summary(m.summary("running", "", wall)))
         m.timings["diagnostics"] += t1 - t0
         m.timings["output"] += time.perf_counter() - t1
 
@@ -247,7 +275,9 @@ class RunWriter:
                             "series": self.series.data}}
         write_checkpoint(self.dir / CHECKPOINT_NAME, state, m.case, t=float(m.t),
                          steps=int(m.steps), loop=dict(counters),
-                         fields_written=self.fields.count if self.fields is not None else 0)
+                         fields_written=(self.fields.count if self.fields is not None
+                                         else self.fields_kept), run_id=self.run_id,
+                         wall_time_s=self.elapsed())
         self.checkpoint_t = float(m.t)
         # a resumed run starts with fresh solver caches: forget them here too, so both runs
         # factorise alike after a checkpoint
@@ -270,6 +300,11 @@ class RunWriter:
                     set(fresh) - newer <= set(state["sim"]) <= set(fresh)):
                 raise ValueError(f"state keys {sorted(state['sim'])[:8]} are not the "
                                  "model's")
+            _conforms(fresh, state["sim"], newer)
+            _check_position(meta, state, self.model.case)
+            if fields < 0 or fields > _output_times(state["tables"]["profiles"]):
+                raise ValueError(f"fields_written = {fields} is not a count of the "
+                                 "checkpoint's output times")
             self.model.load_state(state["sim"])
             for name, table in (("profiles", self.profiles), ("stations", self.stations),
                                 ("series", self.series)):
@@ -286,12 +321,55 @@ class RunWriter:
                                   f"{what})") from None
         self.counters = dict(loop)
         self.checkpoint_t = float(self.model.t)
+        self.fields_kept = fields
+        if isinstance(meta.get("run_id"), str):
+            self.run_id = meta["run_id"]
+        wall = meta.get("wall_time_s", 0.0)
+        self.wall_before = float(wall) if _finite_number(wall) and wall >= 0 else 0.0
         return fields
+
+    def _check_identity(self, path: Path, meta: dict) -> None:
+        """A CheckpointError when the checkpoint is not this directory's: its run id differs
+        from the one of the directory's summary.json or fields.h5 (a checkpoint copied from
+        another run, even of the same case)."""
+        import json
+        theirs = meta.get("run_id")
+        if theirs is None:
+            return
+        found = []
+        try:
+            summary = json.loads((self.dir / "summary.json").read_text())
+            found.append(("summary.json", summary.get("run_id")))
+        except (OSError, ValueError, AttributeError):
+            pass
+        h5 = self.dir / FieldWriter.H5
+        if self.model.case.output.fields and self.fields_kept and h5.is_file() \
+                and not h5.is_symlink():
+            found.append((FieldWriter.H5, FieldWriter.read_run_id(h5)))
+        for name, ours in found:
+            if ours is not None and ours != theirs:
+                raise CheckpointError(f"{path} belongs to another run than {self.dir / name} "
+                                      f"(run id {theirs[:12]}..., the directory's "
+                                      f"{str(ours)[:12]}...); resume the run it was written "
+                                      "by, or start again with --force")
+
+    def _summary(self, summary: dict) -> dict:
+        """A model's summary with the run's identity and whole wall time (the wall time of
+        the segments before the checkpoint it resumed from added)."""
+        summary["run_id"] = self.run_id
+        summary["wall_time_s"] = self.wall_before + float(summary.get("wall_time_s") or 0.0)
+        return summary
+
+    def elapsed(self) -> float:
+        """Wall time of the run so far (s): the segments before the checkpoint resumed from
+        and this one."""
+        return self.wall_before + time.perf_counter() - self.wall0
 
     def resume(self) -> None:
         """Start of a resumed run: the tables and summary.json of the checkpoint's state."""
         self._write_tables()
-        write_json(self.dir / "summary.json", self.model.summary("running", "", 0.0))
+        write_json(self.dir / "summary.json",
+                   self._summary(self.model.summary("running", "", 0.0)))
         self.log("resume from checkpoint")
 
     def close(self, summary: dict | None, write_tables: bool = True) -> str | None:
@@ -311,6 +389,7 @@ class RunWriter:
             if summary is not None:
                 if errors and summary["status"] in ("finished", "running"):
                     summary.update(status="failed", message=errors[0])
+                self._summary(summary)
                 try:
                     write_json(self.dir / "summary.json", summary)
                 except OSError as exc:
@@ -325,6 +404,109 @@ class RunWriter:
             self.run_log.close()
             self.lock.release()
         return errors[0] if errors else None
+
+
+#: deepest nesting of a model's state that a checkpoint may have
+MAX_STATE_DEPTH = 32
+
+
+def _conforms(fresh, loaded, newer=(), path: str = "sim", depth: int = 0) -> None:
+    """A ValueError naming the path where a checkpoint's state ``loaded`` is not of the
+    kind of the model's own ``fresh`` state: dicts with the same keys (``newer`` may be
+    missing at the top), lists/tuples, arrays of the same dtype, rank and trailing shape
+    (their length may differ: the markers' count changes; the model's ``load_state`` checks
+    the unknowns' count), numbers of the same type (an int where a float is expected is
+    accepted), strings; anything where the fresh state has None or an empty dict."""
+    if depth > MAX_STATE_DEPTH:
+        raise ValueError(f"state nested deeper than {MAX_STATE_DEPTH} at {path}")
+    if fresh is None:
+        return
+    if isinstance(fresh, dict):
+        if not isinstance(loaded, dict):
+            raise ValueError(f"{path} is a {type(loaded).__name__}, not a dict")
+        if not fresh:
+            return                      # filled as the run goes (e.g. the assembly cache)
+        missing = set(fresh) - set(loaded) - set(newer)
+        extra = set(loaded) - set(fresh)
+        if missing or extra:
+            raise ValueError(f"{path}: keys {sorted(missing)} missing, {sorted(extra)} "
+                             "not the model's")
+        for k, v in loaded.items():
+            _conforms(fresh[k], v, (), f"{path}/{k}", depth + 1)
+        return
+    if isinstance(fresh, (list, tuple)):
+        if not isinstance(loaded, (list, tuple)):
+            raise ValueError(f"{path} is a {type(loaded).__name__}, not a list")
+        if len(fresh) == len(loaded):
+            for i, (a, b) in enumerate(zip(fresh, loaded)):
+                _conforms(a, b, (), f"{path}/{i}", depth + 1)
+        elif fresh:
+            for i, b in enumerate(loaded):
+                _conforms(fresh[0], b, (), f"{path}/{i}", depth + 1)
+        return
+    if isinstance(fresh, (np.ndarray, np.generic)):
+        a = np.asarray(fresh)
+        if not isinstance(loaded, (np.ndarray, np.generic)):
+            raise ValueError(f"{path} is a {type(loaded).__name__}, not an array")
+        b = np.asarray(loaded)
+        if b.dtype != a.dtype or b.ndim != a.ndim or b.shape[1:] != a.shape[1:]:
+            raise ValueError(f"{path}: array {b.dtype}{list(b.shape)}, the model's "
+                             f"{a.dtype}{list(a.shape)}")
+        return
+    if isinstance(fresh, bool):
+        ok = isinstance(loaded, (bool, np.bool_))
+    elif isinstance(fresh, (int, float)):
+        ok = isinstance(loaded, (int, float)) and not isinstance(loaded, bool) and \
+            (isinstance(fresh, float) or isinstance(loaded, int))
+    elif isinstance(fresh, (str, bytes)):
+        ok = isinstance(loaded, type(fresh))
+    else:
+        ok = True
+    if not ok:
+        raise ValueError(f"{path} is a {type(loaded).__name__}, the model's a "
+                         f"{type(fresh).__name__}")
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_position(meta: dict, state: dict, case) -> None:
+    """A ValueError when a checkpoint's time, step count or loop counters are out of range:
+    a time that is not finite, negative or past the case's end (checked by verify), a step
+    count that is not a non-negative int, times or counts of the state that differ from
+    meta's, schedules whose position does not follow its time."""
+    t, steps, sim = meta.get("t"), meta.get("steps"), state["sim"]
+    if not _finite_number(t) or t < 0:
+        raise ValueError(f"time t = {t!r} is not a finite time >= 0")
+    if type(steps) is not int or steps < 0:
+        raise ValueError(f"steps = {steps!r} is not a count")
+    if isinstance(sim, dict) and "t" in sim and sim["t"] != t:
+        raise ValueError(f"state time {sim['t']!r} differs from t = {t!r}")
+    if isinstance(sim, dict) and "steps" in sim and sim["steps"] != steps:
+        raise ValueError(f"state steps {sim['steps']!r} differs from steps = {steps!r}")
+    loop = meta["loop"]
+    known = {f"{p}_{key}" for key, _ in _SCHEDULES for p in ("k",)} | \
+        {f"{key}_interval" for key, _ in _SCHEDULES}
+    if set(loop) - known:
+        raise ValueError(f"loop counters {sorted(set(loop) - known)} unknown")
+    for key, _ in _SCHEDULES:
+        k, interval = loop.get(f"k_{key}"), loop.get(f"{key}_interval")
+        if k is None and interval is None:
+            continue
+        if type(k) is not int or not _finite_number(interval) or interval <= 0 or \
+                not 1 <= k <= 2 ** 53:
+            raise ValueError(f"loop counter k_{key} = {k!r}, interval {interval!r}")
+        tol = 1e-9 * max(abs(t), interval)
+        if not (k - 1) * interval <= t + tol or not k * interval > t - tol:
+            raise ValueError(f"loop counter k_{key} = {k} (next time {k * interval:.6g} s) "
+                             f"does not follow t = {t:.6g} s")
+
+
+def _output_times(profiles) -> int:
+    """The number of output times of a checkpoint's profiles table."""
+    data = np.asarray(profiles, dtype=float)
+    return len(np.unique(data[:, 0])) if data.ndim == 2 and data.shape[1] else 0
 
 
 def _slots(case) -> int:
@@ -439,6 +621,8 @@ def run_loop(model, out_dir=None, loop=None, guards=(), progress=None, force=Fal
     writer = (RunWriter(model, out_dir, force, resume, series_every_step)
               if out_dir is not None else None)
     wall0 = time.perf_counter()
+    if writer is not None:
+        writer.wall0 = wall0
     try:
         _add_writers(loop, writer, progress, series_every_step, checkpoints)
         _start(loop, writer, series_every_step, checkpoints)
