@@ -29,14 +29,17 @@ no-slip and 2.2 for the others when the runs end there).
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from .io import RunDirectory, RunDirectoryError
+from .io import RunDirectory, RunDirectoryError, _new_file_mode
 from .scales import H_REF, Scales, froude_number, time_scale, velocity_scale
 
 
@@ -202,11 +205,62 @@ def _styles(runs: list[Run]):
     return list(zip(out, names))
 
 
+def safe_name(text: str, default: str = "run") -> str:
+    """``text`` as one plain file-name part: characters other than letters, digits and
+    ``._+-`` become ``_``, no leading dot, at most 80 characters (a case.name such as
+    ``x/../../..`` cannot take a figure out of ``--out``)."""
+    name = "".join(c if (c.isascii() and c.isalnum()) or c in "._+-" else "_" for c in text)
+    name = name.lstrip(".")[:80]
+    return name or default
+
+
+def unique_names(names) -> list[str]:
+    """:func:`safe_name` of each, made unique by ``-2``, ``-3``, ... (two runs whose case
+    names or directory names coincide get two files)."""
+    out, seen = [], set()
+    for n in names:
+        base = candidate = safe_name(n)
+        k = 1
+        while candidate in seen:
+            k += 1
+            candidate = f"{base}-{k}"
+        seen.add(candidate)
+        out.append(candidate)
+    return out
+
+
+def _inside(out_dir: Path, path: Path) -> Path:
+    """``path``, checked to lie in ``out_dir`` (a ValueError otherwise)."""
+    if path.parent.resolve() != out_dir.resolve():
+        raise ValueError(f"{path}: outside {out_dir}")
+    return path
+
+
+@contextlib.contextmanager
+def _atomic_output(out: Path):
+    """Yields a temporary path beside ``out`` that is renamed to ``out`` when the block ends
+    normally and removed otherwise (Ctrl-C during a figure or an animation leaves no file
+    that looks complete)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=out.suffix)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, _new_file_mode())
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def _save(fig, out) -> Path:
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130, bbox_inches="tight")
-    _mpl().close(fig)
+    try:
+        with _atomic_output(out) as tmp:
+            fig.savefig(tmp, dpi=130, bbox_inches="tight", format=out.suffix.lstrip(".") or
+                        "png")
+    finally:
+        _mpl().close(fig)
     return out
 
 
@@ -668,17 +722,18 @@ def animate(run, out, fps=8, dpi=100) -> Path:
     ax.set(xlim=(0, 1), ylim=(0, max(1.05, 1.1 * hmax)), xlabel="channel position x̂ = x/L",
            ylabel="ẑ = z/H")
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     writer = _gif_writer(fps)
-    with writer.saving(fig, str(out), dpi):
-        for t, X, Z, F, _ in r.field_steps():
-            for artist in [*ax.collections, *ax.lines]:
-                artist.remove()
-            _field_below_surface(ax, r, t, X, Z, _speed(r, F), "viridis", (0.0, vmax))
-            ax.set_title(f"{r.label} ({r.name}):  t = {t:.3f} s,  t/T = {t / T:.2f}",
-                         fontsize=10, loc="left")
-            writer.grab_frame()
-    plt.close(fig)
+    try:
+        with _atomic_output(out) as tmp, writer.saving(fig, str(tmp), dpi):
+            for t, X, Z, F, _ in r.field_steps():
+                for artist in [*ax.collections, *ax.lines]:
+                    artist.remove()
+                _field_below_surface(ax, r, t, X, Z, _speed(r, F), "viridis", (0.0, vmax))
+                ax.set_title(f"{r.label} ({r.name}):  t = {t:.3f} s,  t/T = {t / T:.2f}",
+                             fontsize=10, loc="left")
+                writer.grab_frame()
+    finally:
+        plt.close(fig)
     return out
 
 
@@ -811,13 +866,13 @@ def plot_all(runs, out_dir, time_hat=None, snapshot_times=SNAPSHOT_TIMES,
             written.append(fn(*args))
         except (FileNotFoundError, ValueError, KeyError) as exc:
             print(f"plot: skipped {name}: {exc}", file=stream)
-    for r in runs:
+    for r, name in zip(runs, unique_names(r.name for r in runs)):
         if not r.has_fields:
             print(f"plot: skipped snapshots of {r.name}: no fields", file=stream)
             continue
         n = snapshot_figure_number(r)
-        written.append(snapshots(r, out_dir / f"fig{n}_snapshots_{r.name}.png",
-                                 times=snapshot_times))
+        path = _inside(out_dir, out_dir / f"fig{n}_snapshots_{name}.png")
+        written.append(snapshots(r, path, times=snapshot_times))
     for p in written:
         print(f"plot: wrote {p}", file=stream)
     return written
@@ -878,7 +933,8 @@ def _animate_main(runs, out, fps) -> int:
             return _error(f"--out {out}: one GIF for {len(runs)} runs; give a directory")
         paths = [out]
     else:
-        paths = [out / f"animation_{r.path.resolve().name}.gif" for r in runs]
+        paths = [_inside(out, out / f"animation_{name}.gif")
+                 for name in unique_names(r.path.resolve().name for r in runs)]
     if not fps > 0:
         return _error(f"--fps {fps:g}: must be positive")
     for r, path in zip(runs, paths):
