@@ -615,6 +615,8 @@ def load_case(path: str | Path, overrides: list[str] | None = None) -> Case:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{path}: malformed TOML: {exc}") from None
+    except RecursionError:
+        raise CaseError(f"{path}: malformed TOML: values nested too deeply") from None
     _apply_to_dict(data, overrides or [])
     return parse_case(data, source=str(path))
 
@@ -622,9 +624,16 @@ def load_case(path: str | Path, overrides: list[str] | None = None) -> Case:
 def _parse_value(text: str):
     """An override value: a TOML value if it parses as one, else a bare string."""
     try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise CaseError(f"override value {text.encode('utf-8', 'backslashreplace')!r}: not "
+                        "UTF-8 text") from None
+    try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise CaseError(f"override value {text[:40]!r}...: nested too deeply") from None
 
 
 #: TOML basic-string escapes; other control characters are written as \\uXXXX

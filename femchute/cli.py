@@ -96,7 +96,6 @@ def _print_schemes() -> None:
 def _load(args, resume):
     """The case of a ``run`` or ``check`` (CASE, or DIR/case.toml with --resume)."""
     from .cases import CaseError, load_case
-    from .io import check_utf8
     if resume:
         if args.case:
             raise CaseError("give either CASE or --resume DIR, not both")
@@ -109,8 +108,7 @@ def _load(args, resume):
         return RunDirectory(resume).load_case(args.set)
     if not args.case:
         raise CaseError("missing CASE (or --resume DIR)")
-    check_utf8(args.case)
-    return load_case(args.case, args.set)
+    return load_case(args.case, args.set)       # (read once: CASE may be a pipe)
 
 
 def _output_dir(args, case):

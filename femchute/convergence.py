@@ -43,6 +43,8 @@ from pathlib import Path
 import numpy as np
 
 from .cases import CaseError, load_case
+from .io import RunDirectoryError, make_output_directory
+from .rundir_lock import RunLock
 
 SCALARS = ("h_channel_mean", "gamma_mean", "u_mean_out", "h_mid", "u_mean_mid", "u_surf_mid",
            "u_base_mid")
@@ -178,7 +180,7 @@ def level_meshes(nx0, nz0, levels, ratio):
 
 def run_levels(case_path, levels, ratio, out_dir, overrides=None, workers=1, stream=None):
     """Run (or reuse) the levels; returns [(level dir, nx, nz)]."""
-    from .sweep import finished, run_variant
+    from .sweep import reuse_verdict, run_variant, variant_case
     stream = sys.stdout if stream is None else stream
     overrides = list(overrides or [])
     base = load_case(case_path, overrides)
@@ -189,9 +191,14 @@ def run_levels(case_path, levels, ratio, out_dir, overrides=None, workers=1, str
     for k, (nx, nz) in enumerate(meshes):
         d = out_dir / f"level-{k}"
         dirs.append((d, nx, nz))
-        if finished(d):
+        case = variant_case(case_path, overrides + [f"mesh.nx={nx}", f"mesh.nz={nz}"],
+                            f"level-{k}")
+        verdict = reuse_verdict(d, case)
+        if verdict == "reuse":
             print(f"level {k}: {nx} x {nz}: finished before, skipped", file=stream, flush=True)
             continue
+        if verdict != "run":
+            raise RunDirectoryError(verdict)
         t0 = time.perf_counter()
         print(f"level {k}: {nx} x {nz} cells ...", file=stream, flush=True)
         res = run_variant(str(Path(case_path).resolve()),
@@ -317,19 +324,29 @@ def plot_convergence(levels, rows, out):
 
 
 def converge(case_path, levels, ratio=2.0, out_dir=None, overrides=None, formal_order=1.0,
-             stream=None, average_from=None):
+             stream=None, average_from=None, allow=False):
     """Run the levels, analyse (the final profiles, or with ``average_from`` (s) their mean
     over t ≥ average_from), write levels.csv, convergence.csv, convergence.png."""
     if levels < 2:
         raise CaseError("--levels must be at least 2")
-    if ratio <= 1:
-        raise CaseError("--ratio must be > 1")
+    if not (math.isfinite(ratio) and 1 < ratio <= 16):
+        raise CaseError(f"--ratio {ratio:.3g}: must be a number in (1, 16]")
+    base = load_case(case_path, list(overrides or []))
+    meshes = level_meshes(base.mesh.nx, base.mesh.nz, levels, ratio)
+    if any(a[0] >= b[0] or a[1] >= b[1] for a, b in zip(meshes, meshes[1:])):
+        raise CaseError(f"--ratio {ratio:.3g}: the meshes {meshes} do not all refine the one "
+                        "before in both directions; give a larger ratio")
+    from .estimate import check_work
+    for nx, nz in meshes:
+        check_work(base.replace(**{"mesh.nx": nx, "mesh.nz": nz}), allow=allow)
     if average_from is not None:
         end = load_case(case_path, list(overrides or [])).time.end
         if not (math.isfinite(average_from) and 0 <= average_from < end):
             raise CaseError(f"--average-from {average_from:g}: must lie in [0, time.end = "
                             f"{end:g} s)")
-    dirs = run_levels(case_path, levels, ratio, out_dir, overrides, stream=stream)
+    out_dir = make_output_directory(out_dir)
+    with RunLock(out_dir, name="converge.lock", what="femchute converge"):
+        dirs = run_levels(case_path, levels, ratio, out_dir, overrides, stream=stream)
     lv, rows = analyse_levels(dirs, formal_order, average_from)
     write_tables(out_dir, lv, rows)
     plot_convergence(lv, rows, Path(out_dir) / "convergence.png")
@@ -351,6 +368,8 @@ def add_command(subparsers) -> None:
     p.add_argument("--average-from", type=float, metavar="SECONDS",
                    help="analyse the profiles averaged over the output times t >= SECONDS "
                         "(a quasi-steady state with waves) instead of the final profiles")
+    p.add_argument("--yes", action="store_true",
+                   help="run levels larger than the limits of `femchute check`")
     p.set_defaults(func=_main)
 
 
@@ -360,7 +379,8 @@ def _main(args) -> int:
     out = Path(args.out) if args.out else default_output_dir(case, Path("runs") / "converge")
     try:
         lv, rows = converge(args.case, args.levels, args.ratio, out, args.set,
-                            args.formal_order, average_from=args.average_from)
+                            args.formal_order, average_from=args.average_from,
+                            allow=args.yes)
     except KeyboardInterrupt:
         print(f"\nfemchute converge: interrupted; finished levels are kept in {out}",
               file=sys.stderr)

@@ -20,6 +20,7 @@ loop would refuse it: outputs more frequent than the steps allow).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -28,7 +29,7 @@ from .cases import CaseError
 __all__ = ["Estimate", "estimate", "check_work", "output_count", "LIMITS"]
 
 #: what check_work refuses without --yes: more unknowns, steps, outputs than these
-LIMITS = {"unknowns": 1e7, "steps": 1e8, "outputs": 1e6}
+LIMITS = {"unknowns": 1e7, "steps": 1e8, "outputs": 1e6, "solves": 1e8, "station_rows": 1e8}
 
 
 @dataclass(frozen=True)
@@ -41,11 +42,19 @@ class Estimate:
     outputs: int
     memory_bytes: float
     fields_bytes: float
+    solves: int = 0
+    station_rows: int = 0
 
     def __str__(self) -> str:
-        return (f"{self.cells} cells, {self.unknowns} unknowns, ~{self.steps} steps of "
-                f"dt <= {self.dt:.3g} s, {self.outputs} outputs, ~{_size(self.memory_bytes)} "
+        return (f"{_count(self.cells)} cells, {_count(self.unknowns)} unknowns, "
+                f"~{_count(self.steps)} steps of dt <= {self.dt:.3g} s, "
+                f"{_count(self.outputs)} outputs, ~{_size(self.memory_bytes)} "
                 f"memory, ~{_size(self.fields_bytes)} of fields")
+
+
+def _count(n: int) -> str:
+    """A count as an integer, or in %.3g beyond 10^9 (no 300-digit numbers)."""
+    return str(n) if n < 10 ** 9 else f"{float(n):.3g}"
 
 
 def _size(b: float) -> str:
@@ -64,11 +73,15 @@ def _velocity_scale(case) -> float:
     return max(abs(initial.velocity or 0.0), math.sqrt(g.gravity * depth))
 
 
+#: the largest count (steps, outputs) the estimate gives: anything beyond is "too many"
+COUNT_CAP = 10 ** 15
+
+
 def output_count(end: float, every: float) -> int:
     """Output times of a run to ``end`` every ``every`` s: t = 0, k·every, and the end."""
-    ratio = end / every
-    if not math.isfinite(ratio) or ratio > 1e15:
-        return 10 ** 15
+    ratio = end / every if every > 0 else math.inf
+    if not math.isfinite(ratio) or ratio > COUNT_CAP:
+        return COUNT_CAP
     n = math.floor(ratio * (1 + 1e-12))
     return n + 1 + (0 if abs(n * every - end) <= 1e-12 * end else 1)
 
@@ -76,16 +89,49 @@ def output_count(end: float, every: float) -> int:
 def estimate(case) -> Estimate:
     """The :class:`Estimate` of a case."""
     m, t = case.mesh, case.time
-    unknowns = 2 * (2 * m.nx + 1) * (2 * m.nz + 1) + (m.nx + 1) * (m.nz + 1)
+    unknowns = _unknowns(case.discretisation.scheme, m.nx, m.nz)
     u = _velocity_scale(case)
     dx = case.geometry.length / m.nx
     dt = min(t.dt_max, t.cfl * dx / u) if u > 0 else t.dt_max
     outputs = output_count(t.end, case.output.every)
-    steps = max(math.ceil(t.end / dt * (1 - 1e-12)), outputs - 1)
+    ratio = t.end / dt if dt > 0 else math.inf
+    steps = max(math.ceil(ratio * (1 - 1e-12)) if ratio < COUNT_CAP else COUNT_CAP,
+                outputs - 1)
     vertices, cells = (m.nx + 1) * (m.nz + 1), m.nx * m.nz
     fields = case.output.fields * outputs * 8.0 * (7 * vertices + 2 * cells)
+    solves = min(steps * max(1, int(getattr(t, "picard_iterations", 1) or 1)), COUNT_CAP)
+    out = case.output
+    station_rows = min(outputs * len(out.stations or (0, 0, 0)) *
+                       int(getattr(out, "points_per_depth", 21)), COUNT_CAP)
     return Estimate(cells=cells, unknowns=unknowns, dt=dt, steps=steps, outputs=outputs,
-                    memory_bytes=100e6 + 16e3 * unknowns, fields_bytes=fields)
+                    memory_bytes=100e6 + 16e3 * unknowns, fields_bytes=fields,
+                    solves=solves, station_rows=station_rows)
+
+
+def _unknowns(scheme: str, nx: int, nz: int) -> int:
+    """Unknowns of the element pair ``scheme`` on nx × nz cells: its own count, from the
+    pair's counts on four tiny meshes (bilinear in nx, nz); Taylor–Hood Q2–Q1's formula for
+    a pair that cannot be built so."""
+    coef = _dof_coefficients(scheme)
+    if coef is None:
+        return 2 * (2 * nx + 1) * (2 * nz + 1) + (nx + 1) * (nz + 1)
+    a, b, c, d = coef
+    return int(round(a + b * nx + c * nz + d * nx * nz))
+
+
+@functools.lru_cache(maxsize=None)
+def _dof_coefficients(scheme: str):
+    try:
+        from .discretisation import get_scheme
+        cls = get_scheme(scheme)
+        n = {(i, j): cls(1.0, 1.0, i, j).n_dofs for i in (2, 3) for j in (2, 3)}
+    except Exception:                      # noqa: BLE001 - an unknown or unusual pair
+        return None
+    d = n[3, 3] - n[3, 2] - n[2, 3] + n[2, 2]
+    b = n[3, 2] - n[2, 2] - 2 * d
+    c = n[2, 3] - n[2, 2] - 2 * d
+    a = n[2, 2] - 2 * b - 2 * c - 4 * d
+    return a, b, c, d
 
 
 def check_work(case, allow: bool = False) -> Estimate:
@@ -94,9 +140,11 @@ def check_work(case, allow: bool = False) -> Estimate:
     est = estimate(case)
     every, dt_min = case.output.every, case.time.dt_min
     if every < dt_min:
-        raise CaseError(f"output.every = {every!r} s is below time.dt_min = {dt_min!r} s: "
-                        f"outputs more frequent than the steps allow ({est.outputs} outputs)")
-    over = [f"{name} {getattr(est, name):.3g} > {limit:.3g}" for name, limit in LIMITS.items()
+        raise CaseError(f"output.every = {every:.3g} s is below time.dt_min = {dt_min:.3g} s: "
+                        f"outputs more frequent than the steps allow "
+                        f"({_count(est.outputs)} outputs)")
+    over = [f"{name} {float(getattr(est, name)):.3g} > {limit:.3g}"
+            for name, limit in LIMITS.items()
             if getattr(est, name) > limit]
     if over and not allow:
         raise CaseError(f"the case is too large to run by accident ({', '.join(over)}; "

@@ -42,7 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from .cases import CaseError, load_case, split_assignment
-from .io import RunDirectory, RunDirectoryError
+from .io import RunDirectory, RunDirectoryError, make_output_directory
+from .rundir_lock import RunLock
 from .scales import H_REF, Scales  # noqa: F401 - H_REF: the depth scale of the *_hat columns
 
 SCALAR_COLUMNS = ("status", "h_channel_mean", "h_channel_mean_hat", "gamma_mean",
@@ -175,12 +176,35 @@ def run_scalars(run_dir, average_from: float | None = None) -> dict:
     return out
 
 
-def finished(run_dir) -> bool:
-    """The directory holds a finished run (its summary.json says so)."""
+def finished(run_dir, case=None) -> bool:
+    """The directory holds a finished run (its summary.json says so) and, with ``case``, one
+    of that resolved case (:func:`reuse_verdict`)."""
     try:
-        return _run(run_dir).finished
+        return _run(run_dir).finished and (case is None or
+                                           reuse_verdict(run_dir, case) == "reuse")
     except RunDirectoryError:
         return False
+
+
+def reuse_verdict(run_dir, case) -> str:
+    """"reuse" when ``run_dir`` holds a finished run of exactly ``case`` (resolved, source
+    aside), "run" when it holds no finished run, else a one-line reason naming the first key
+    that differs (the finished run is kept, never replaced by a sweep or a convergence
+    study)."""
+    from .checkpoint import case_differences, case_text
+    try:
+        run = _run(run_dir)
+        if not run.finished:
+            return "run"
+        theirs = case_text(run.case)
+    except RunDirectoryError:
+        return "run"
+    if theirs == case_text(case):
+        return "reuse"
+    diff = case_differences(theirs, case)
+    key, old, new = diff[0] if diff else ("?", "?", "?")
+    return (f"{run_dir} holds a finished run of another case ({key} = {old!r} there, {new!r} "
+            "asked for); remove it or choose another --out")
 
 
 # ----------------------------------------------------------------------------- variants
@@ -232,14 +256,17 @@ def run_variant(case_path: str, overrides: list[str], out_dir: str, name: str) -
     _limit_threads()
     from .simulation import SimulationError, run_case
     out = Path(out_dir)
-    if finished(out):
-        res = run_scalars(out)
-        res.update(skipped=True, message="", dir=str(out))
-        return res
     message = ""
     try:
-        case = load_case(case_path, overrides)
-        case = case.replace(**{"case.name": f"{case.case.name}-{name}"})
+        case = variant_case(case_path, overrides, name)
+        verdict = reuse_verdict(out, case)
+        if verdict == "reuse":
+            res = run_scalars(out)
+            res.update(skipped=True, message="", dir=str(out))
+            return res
+        if verdict != "run":
+            return {"status": "bad-input", "message": verdict, "dir": str(out),
+                    "skipped": False}
         run_case(case, out, quiet=True, force=True)
     except SimulationError as exc:
         message = str(exc)
@@ -254,6 +281,13 @@ def run_variant(case_path: str, overrides: list[str], out_dir: str, name: str) -
         res = {"status": "error", "message": f"no results: {exc}"}
     res.update(skipped=False, message=message or res.get("message", ""), dir=str(out))
     return res
+
+
+def variant_case(case_path, overrides: list[str], name: str):
+    """The resolved case of a variant: the base case with the overrides, named
+    ``<case name>-<variant>``."""
+    case = load_case(case_path, overrides)
+    return case.replace(**{"case.name": f"{case.case.name}-{name}"})
 
 
 def _write_table(path: Path, keys: list[str], rows: list[dict]) -> None:
@@ -363,10 +397,14 @@ def _run_pending(case_path, var, todo, overrides, out_dir, workers, scheduler, r
 
 
 def run_sweep(case_path, vary: list[str], out_dir, workers: int = 1, scheduler=None,
-              overrides: list[str] | None = None, stream=None) -> list[dict]:
+              overrides: list[str] | None = None, stream=None, allow: bool = False
+              ) -> list[dict]:
     """Run the variants of ``case_path`` given by the ``--vary`` strings ``vary``; write
     ``out_dir/<variant>/`` and ``out_dir/sweep.csv``; return the rows of sweep.csv.
-    Variants whose directory holds a finished run are skipped (their results are read).
+    Variants whose directory holds a finished run of the same resolved case are skipped
+    (their results are read); one of another case is reported, not replaced.  Every
+    variant's work is checked first (``allow``: ``--yes``); the sweep directory is locked
+    (``sweep.lock``: a second sweep into it is refused).
 
     ``scheduler``: None (a local process pool of ``workers`` processes), a Dask scheduler
     address, or a ``distributed.Client``."""
@@ -375,11 +413,20 @@ def run_sweep(case_path, vary: list[str], out_dir, workers: int = 1, scheduler=N
     stream = sys.stdout if stream is None else stream
     var = variants(spec)
     keys = [k for k, _ in spec]
-    # validate every variant before starting any
-    for name, vals in var:
-        load_case(case_path, overrides + [f"{k}={v}" for k, v in vals.items()])
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    # validate every variant (and its work) before starting any
+    from .estimate import check_work
+    cases = [variant_case(case_path, overrides + [f"{k}={v}" for k, v in vals.items()], name)
+             for name, vals in var]
+    for c in cases:
+        check_work(c, allow=allow)
+    out_dir = make_output_directory(out_dir)
+    with RunLock(out_dir, name="sweep.lock", what="femchute sweep"):
+        return _sweep(case_path, var, keys, cases, overrides, out_dir, workers, scheduler,
+                      stream)
+
+
+def _sweep(case_path, var, keys, cases, overrides, out_dir, workers, scheduler, stream):
+    """run_sweep with the sweep directory locked."""
     rows = [dict(variant=name, **vals, status="pending") for name, vals in var]
     table = out_dir / "sweep.csv"
     _write_table(table, keys, rows)
@@ -397,7 +444,7 @@ def run_sweep(case_path, vary: list[str], out_dir, workers: int = 1, scheduler=N
     todo = []
     for i, (name, vals) in enumerate(var):
         d = out_dir / name
-        if finished(d):
+        if finished(d, cases[i]):
             res = run_scalars(d)
             res.update(skipped=True, dir=str(d), message="")
             report(i, res)
@@ -425,6 +472,8 @@ def add_command(subparsers) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on an existing Dask distributed cluster, e.g. tcp://host:8786")
     p.add_argument("--out", help="sweep directory (default runs/sweeps/<case name>)")
+    p.add_argument("--yes", action="store_true",
+                   help="run variants larger than the limits of `femchute check`")
     p.set_defaults(func=_main)
 
 
@@ -435,7 +484,7 @@ def _main(args) -> int:
     t0 = time.perf_counter()
     try:
         rows = run_sweep(args.case, args.vary, out, workers=args.workers,
-                         scheduler=args.scheduler, overrides=args.set)
+                         scheduler=args.scheduler, overrides=args.set, allow=args.yes)
     except KeyboardInterrupt:
         print(f"\nfemchute sweep: interrupted; finished variants are kept in {out}",
               file=sys.stderr)

@@ -53,10 +53,8 @@ def _error(msg: str, code: int, debug: bool) -> int:
 def _run(args) -> int:
     from femchute.cases import load_case
     from femchute.estimate import check_work
-    from femchute.io import check_utf8
 
     from .solver import check_supported
-    check_utf8(args.case)
     case = load_case(args.case, args.overrides)
     check_supported(case)
     if args.command == "compare" and not 0 <= args.refine <= 6:
