@@ -714,6 +714,8 @@ def load_case(path: str | Path, overrides: list[str] | None = None) -> Case:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{path}: malformed TOML: {exc}") from None
+    except RecursionError:
+        raise CaseError(f"{path}: malformed TOML: values nested too deeply") from None
     _apply_to_dict(data, overrides or [])
     return parse_case(data, source=str(path))
 
@@ -721,16 +723,30 @@ def load_case(path: str | Path, overrides: list[str] | None = None) -> Case:
 def _parse_value(text: str):
     """An override value: a TOML value if it parses as one, else a bare string."""
     try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise CaseError(f"override value {text.encode('utf-8', 'backslashreplace')!r}: not "
+                        "UTF-8 text") from None
+    try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise CaseError(f"override value {text[:40]!r}...: nested too deeply") from None
+
+
+#: TOML basic-string escapes; other control characters are written as \\uXXXX
+_TOML_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n",
+                 "\f": "\\f", "\r": "\\r"}
 
 
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return '"' + "".join(_TOML_ESCAPES.get(c) or (f"\\u{ord(c):04x}" if ord(c) < 0x20
+                                                      or ord(c) == 0x7f else c)
+                             for c in v) + '"'
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else
                                                   ("inf" if v > 0 else "-inf"))
@@ -771,7 +787,8 @@ def apply_overrides(case: Case, overrides: list[str]) -> Case:
 
 def case_to_toml(case: Case) -> str:
     """The resolved case (defaults and overrides included) as TOML text."""
-    lines = [f"# resolved case{' from ' + case.source if case.source else ''}"]
+    source = "".join(c if c.isprintable() else repr(c)[1:-1] for c in case.source)
+    lines = [f"# resolved case{' from ' + source if source else ''}"]
     for sec, table in case.to_dict().items():
         lines.append(f"\n[{sec}]")
         for k, v in table.items():
