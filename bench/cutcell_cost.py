@@ -7,9 +7,10 @@
 
 Runs cases/paper/coulomb-d25.toml (100×25, to its end t̂ = 2.2) as
 
-  whole/paper   surface = "whole-cell", coulomb_model = "paper"  (the case as it is)
+  whole/paper   surface = "whole-cell", coulomb_model = "paper"  (the paper's method,
+                cases/paper/method/coulomb-d25.toml)
   whole/stick   surface = "whole-cell", coulomb_model = "stick"
-  cut/stick     surface = "cut-cell",   coulomb_model = "stick"
+  cut/stick     surface = "cut-cell",   coulomb_model = "stick"  (the default: the case as it is)
 
 each in its own subprocess (PYTHONPATH decides which femchute is measured, so the same script
 times a git worktree of an older commit), and prints the wall time, steps, linear solves
@@ -164,7 +165,7 @@ def run_one(variant, nx, nz, profile_top, permc):
     raise RuntimeError(f"worker failed ({variant}, {nx}x{nz}):\n{p.stderr[-3000:]}")
 
 
-def report(results):
+def report(results, nx, nz):
     print()
     medians = {}
     for variant, runs in results.items():
@@ -198,8 +199,12 @@ def report(results):
             print(f"   {v:12s} median {m:6.2f} s = {m / ref:4.2f} x whole/paper")
         if "cut/stick" in medians:
             r = medians["cut/stick"] / ref
-            print(f"target cut/stick <= 2 x whole/paper: {r:.2f} -> "
-                  f"{'met' if r <= 2 else 'NOT met'}")
+            print(f"target cut/stick (the default scheme) <= 1.2 x whole/paper (the paper's "
+                  f"method): {r:.2f} -> {'met' if r <= 1.2 else 'NOT met'}")
+    if "cut/stick" in medians and (nx, nz) == (200, 40):
+        m = medians["cut/stick"]
+        print(f"target: the default scheme on the paper's 200x40 grid to t_hat = 2.2 in under "
+              f"60 s: median {m:.1f} s -> {'met' if m < 60 else 'NOT met'}")
 
 
 def main(argv=None):
@@ -234,7 +239,7 @@ def main(argv=None):
             print(f"  run {rep + 1}: {v}: {r['wall']:.2f} s ({r['cpu']:.2f} s CPU), "
                   f"{r['steps']} steps, "
                   f"{r['solves']} solves, load {os.getloadavg()[0]:.2f}", flush=True)
-    report(results)
+    report(results, nx, nz)
 
 
 if __name__ == "__main__":

@@ -96,12 +96,14 @@ SUPERLU_FAST = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                     options=dict(SymmetricMode=True))
 #: SuperLU's defaults (COLAMD ordering, partial pivoting with threshold 1): the fallback
 SUPERLU_SAFE = dict(permc_spec="COLAMD")
-#: :data:`SUPERLU_FAST` with the COLAMD column ordering, for the systems of a fluid region
-#: with cut cells: their ghost-penalty couplings (two cells wide) make minimum degree on
-#: Aᵀ + A eliminate pressure nodes (zero diagonal) before their velocity neighbours, whose
-#: off-diagonal pivots then fill 7.5× nnz(A) instead of 2.9× (bench/README.md);
-#: on whole-cell systems COLAMD without partial pivoting fails the residual check in 40 % of
-#: the solves, so the ordering is chosen by the kind of system, not once for all
+#: :data:`SUPERLU_FAST` with the COLAMD column ordering, an alternative a caller may ask for.
+#: It was the ordering of cut-cell systems until their pressure ghost penalty gave the
+#: pressure rows of cut cells a diagonal: before, minimum degree on Aᵀ + A eliminated those
+#: pressure nodes (zero diagonal) before their velocity neighbours and filled 7.5× nnz(A);
+#: with it, minimum degree fills 3.4× against COLAMD's 4.9× on the 200×40 chute's cut-cell
+#: systems and factorises 2–3× faster, with no residual-check fallback over the whole run
+#: (bench/README.md).  On whole-cell systems COLAMD without partial pivoting fails the
+#: residual check in 40 % of the solves.
 SUPERLU_COLAMD = dict(SUPERLU_FAST, permc_spec="COLAMD")
 #: the orderings a caller may ask for (:meth:`LinearSolver.solve`)
 ORDERINGS = {"minimum-degree": SUPERLU_FAST, "colamd": SUPERLU_COLAMD}

@@ -199,9 +199,7 @@ def step_sweeps(problem, active_cells, x_start, x_mass, dt_mass, friction):
     max_sweeps = picard_iterations + getattr(bed_law, "max_iterations", 0)
     picard_done = 0
     system = None
-    # cut cells: COLAMD (their ghost penalty defeats minimum degree, femchute.linsolve)
-    ordering = ("colamd" if getattr(active_cells, "cut", None) is not None
-                else "minimum-degree")
+    ordering = "minimum-degree"           # every fluid region (femchute.linsolve)
     x_new = x_start
     updater = _row_updater(problem, ordering)
     if problem.start_viscosity is not None and _strain_free(x_start, nu):

@@ -118,3 +118,20 @@ def test_quasi_steady_flux_equals_the_inflow_along_the_channel(long_coarse_run):
     m = series["t"] > 3.0 * T
     outflow = np.sum(series["flux_out"][m] * series["dt"][m]) / np.sum(series["dt"][m])
     assert outflow == pytest.approx(q_in, rel=0.05)
+
+
+def test_the_courant_guard_judges_the_step_by_the_positions_it_moved():
+    """The paper's δ = 35° chute on 100 × 25: at step 38 (t = 0.228 s) the step's own Courant
+    number, at the markers' positions before they move, passes the repeated-step check
+    (≤ 1), but at the positions the step carried them to, in faster material at the front,
+    the same velocity gives 1.01 — which stopped the run as a blow-up at 2.1 m/s.  The
+    guard must judge the step by the motion it made: the run passes that step, and every
+    step's Courant number stays ≤ 1."""
+    case = load_case(ROOT / "cases" / "paper" / "coulomb-d35.toml", ["time.end=0.25"])
+    sim = build(case)
+    worst = 0.0
+    while sim.t < 0.25 - 1e-12:
+        sim.time_step(min(sim.stable_dt(), 0.25 - sim.t))
+        worst = max(worst, sim.step_courant or 0.0)
+    assert sim.steps > 38
+    assert worst <= 1.0
