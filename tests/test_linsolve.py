@@ -104,10 +104,13 @@ def test_unknown_solver_name():
         resolve_solver("mumps")
 
 
-def test_colamd_ordering_solves_a_cut_cell_system_and_is_chosen_for_cut_regions(monkeypatch):
+def test_both_orderings_solve_a_cut_cell_system_and_the_loop_uses_minimum_degree(monkeypatch):
     """The same answer with either SuperLU ordering (both pass the 1e-8 residual check, so
-    they agree to the system's condition times that); a bad ordering name is refused; and
-    the step loop asks for COLAMD exactly when the region has cut cells."""
+    they agree to the system's condition times that); the fast options (minimum degree,
+    diagonal pivots) solve the cut-cell system without the partial-pivoting fallback (its
+    pressure ghost penalty gives the cut cells' pressure rows a diagonal); a bad ordering
+    name is refused; and the step loop asks for minimum degree on both surfaces."""
+    from femchute.linsolve import SUPERLU_FAST, _check, _splu_solve
     from femchute.cutcell import fluid_region
     disc = TaylorHoodQ2Q1(1.0, 0.25, 8, 4)
     region = fluid_region(np.full(8, 0.137), 8, 4, disc.dx, disc.dz, 0.01)
@@ -120,6 +123,7 @@ def test_colamd_ordering_solves_a_cut_cell_system_and_is_chosen_for_cut_regions(
     xa = solve(A, b, "superlu", "colamd")
     xb = solve(A, b, "superlu", "minimum-degree")
     assert np.linalg.norm(A @ xa - b) <= 1e-8 * np.linalg.norm(b)
+    _check(A, _splu_solve(A, b, SUPERLU_FAST), b, "superlu")      # no fallback needed
     np.testing.assert_allclose(xa, xb, rtol=1e-6, atol=1e-9 * np.abs(xb).max())
     with pytest.raises(ValueError, match="ordering 'amd'"):
         solve(A, b, "superlu", "amd")
@@ -135,7 +139,7 @@ def test_colamd_ordering_solves_a_cut_cell_system_and_is_chosen_for_cut_regions(
         return real(*args, **kwargs)
     monkeypatch.setattr(stepper, "solve_constrained", spy)
     root = Path(__file__).resolve().parents[1]
-    for surface, expect in (("cut-cell", "colamd"), ("whole-cell", "minimum-degree")):
+    for surface, expect in (("cut-cell", "minimum-degree"), ("whole-cell", "minimum-degree")):
         seen.clear()
         sim = build(load_case(root / "cases" / "release" / "still-pool.toml",
                               [f"discretisation.surface='{surface}'", "time.end=0.003"]))
