@@ -253,8 +253,44 @@ def _atomic_output(out: Path):
         raise
 
 
-def _save(fig, out) -> Path:
+def scheme_note(runs) -> str:
+    """What made the runs of a figure: the free surface, the Coulomb model, the element
+    pair and the mesh, e.g. "cut cells, stick bed, taylor-hood-q2q1, 100 × 25" (one line per
+    distinct scheme; "paper's method" for the MAC staircase with the paper's law)."""
+    notes = []
+    for r in runs:
+        c = r.case
+        surface = getattr(getattr(c, "discretisation", None), "surface", None)
+        parts = []
+        if c.kind in ("chute", "release"):
+            parts.append({"cut-cell": "cut cells",
+                          "whole-cell": "whole cells (MAC staircase)"}.get(surface, surface))
+        if c.basal.law == "coulomb":
+            parts.append("stick bed" if c.basal.coulomb_model == "stick"
+                         else "paper's law (12)")
+        parts += [c.discretisation.scheme, f"{c.mesh.nx} × {c.mesh.nz}"
+                  + (" graded" if _graded(c.mesh) else "")]
+        note = ", ".join(parts)
+        if surface == "whole-cell" and c.basal.coulomb_model == "paper":
+            note = "paper's method: " + note
+        if note not in notes:
+            notes.append(note)
+    return "; ".join(notes)
+
+
+def _graded(mesh) -> bool:
+    return any(getattr(mesh, k, None) for k in ("x_breaks", "x_cells", "x_ratios",
+                                                "z_breaks", "z_cells", "z_ratios"))
+
+
+def _save(fig, out, runs=()) -> Path:
+    """Write ``fig`` to ``out`` atomically; with ``runs``, a footnote names what made them
+    (:func:`scheme_note`)."""
     out = Path(out)
+    note = scheme_note(runs) if runs else ""
+    if note:
+        fig.text(0.995, -0.005, "femchute: " + note, ha="right", va="top", fontsize=6,
+                 color="0.45", transform=fig.transFigure)
     try:
         with _atomic_output(out) as tmp:
             fig.savefig(tmp, dpi=130, bbox_inches="tight", format=out.suffix.lstrip(".") or
@@ -287,7 +323,7 @@ def fig5(runs, out) -> Path:
     a.legend(fontsize=8)
     for ax in (a, b):
         ax.grid(alpha=0.3)
-    return _save(fig, out)
+    return _save(fig, out, runs)
 
 
 def _along(runs, out, columns, ylabel, title, time_hat=None, scale=None, ref=None):
@@ -309,7 +345,7 @@ def _along(runs, out, columns, ylabel, title, time_hat=None, scale=None, ref=Non
     ax.set_xlim(0, 1)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, out)
+    return _save(fig, out, runs)
 
 
 def fig7(runs, out, time_hat=None) -> Path:
@@ -475,7 +511,7 @@ def fig6(runs, out, time_hat=None, columns=20) -> Path:
                      fontsize=9, loc="left")
     axes[-1].set_xlabel("channel position x̂ = x/L")
     axes[-1].set_xlim(0, 1)
-    return _save(fig, out)
+    return _save(fig, out, runs)
 
 
 def fig11(runs, out, time_hat=None) -> Path:
@@ -489,7 +525,7 @@ def fig11(runs, out, time_hat=None) -> Path:
                      _robust_range)
     axes[-1].set_xlabel("channel position x̂ = x/L")
     axes[-1].set_xlim(0, 1)
-    return _save(fig, out)
+    return _save(fig, out, runs)
 
 
 def dynamic_pressure(r: Run, t, X, Z, F):
@@ -510,7 +546,7 @@ def fig12(runs, out, time_hat=None) -> Path:
                      _symmetric_range)
     axes[-1].set_xlabel("channel position x̂ = x/L")
     axes[-1].set_xlim(0, 1)
-    return _save(fig, out)
+    return _save(fig, out, runs)
 
 
 def froude_field(r: Run, X, Z, F):
@@ -555,7 +591,7 @@ def fig16(runs, out, time_hat=None) -> Path:
                      "generalised Froude number Fr", fig, (0.0, 2.5), contour=1.0)
     axes[-1].set_xlabel("channel position x̂ = x/L")
     axes[-1].set_xlim(0, 1)
-    return _save(fig, out)
+    return _save(fig, out, runs)
 
 
 # ------------------------------------------------------------------- through the depth
@@ -587,7 +623,7 @@ def _station_panels(runs, out, quantity, xlabel, time_hat):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     axes[0][0].set_ylabel("ẑ = z/H")
-    return _save(fig, out)
+    return _save(fig, out, runs)
 
 
 def fig14(runs, out, time_hat=None) -> Path:
@@ -675,7 +711,7 @@ def snapshots(run, out, times=SNAPSHOT_TIMES, columns=25) -> Path:
     fig.suptitle(f"Fig. {snapshot_figure_number(r)}: flow from release, {r.label}", fontsize=10)
     if m is not None:
         fig.colorbar(m, ax=axes.ravel().tolist(), label="speed |u|/U,  U = √(gL)", pad=0.01)
-    return _save(fig, out)
+    return _save(fig, out, [r])
 
 
 # ---------------------------------------------------------------------------- animation

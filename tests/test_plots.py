@@ -116,7 +116,7 @@ def test_snapshot_draws_the_surface_of_profiles(runs, tmp_path, monkeypatch):
     """Each snapshot panel draws z = h(x) of profiles.csv at its time: the column centres'
     depths, extended flat to x = 0 and x = L (hat scaling x/L, z/H)."""
     figs = []
-    monkeypatch.setattr(plots, "_save", lambda fig, out: figs.append(fig) or Path(out))
+    monkeypatch.setattr(plots, "_save", lambda fig, out, runs=(): figs.append(fig) or Path(out))
     run = plots.Run(runs[0])
     times = (0.2, 0.5, 0.75)
     plots.snapshots(run, tmp_path / "snap.png", times=times)
@@ -195,3 +195,18 @@ def test_animate_velocity_vector_field(runs, tmp_path, monkeypatch):
     from PIL import Image
     with Image.open(out) as im:
         assert im.n_frames == len(steps)
+
+
+def test_a_figure_names_the_scheme_and_mesh_that_made_it():
+    """The footnote of a run figure says which surface, Coulomb model, pair and mesh made
+    it, and calls the staircase with the paper's law the paper's method."""
+    from types import SimpleNamespace
+
+    from femchute.cases import load_case
+    from femchute.plots import scheme_note
+    root = Path(__file__).resolve().parents[1] / "cases" / "paper"
+    default = SimpleNamespace(case=load_case(root / "coulomb-d25.toml"))
+    method = SimpleNamespace(case=load_case(root / "method" / "coulomb-d25.toml"))
+    assert scheme_note([default]) == "cut cells, stick bed, taylor-hood-q2q1, 100 × 25"
+    assert scheme_note([method, method]) == ("paper's method: whole cells (MAC staircase), "
+                                             "paper's law (12), taylor-hood-q2q1, 100 × 25")
