@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-VARIANTS = {"coulomb-d25": "Bingham, Coulomb δ = 25° (paper)",
+VARIANTS = {"coulomb-d25": "Bingham, Coulomb δ = 25° (the paper's material)",
             "coulomb-d25-mu-i": "μ(I), Coulomb δ = 25°",
             "coulomb-d25-pressure-yield": "p sin 30°, Coulomb δ = 25°",
             "voellmy-d25": "Bingham, Voellmy δ = 25°, ξ = 500 m/s²"}
@@ -48,6 +48,12 @@ def figure(runs: Path, out: Path) -> Path:
     axes[0].legend(fontsize=8)
     fig.suptitle("coarse chute at t/T = 2.2: rheologies and bed laws")
     fig.tight_layout()
+    from femchute.io import RunDirectory
+    from femchute.plots import scheme_note
+    made = [RunDirectory(runs / n) for n in VARIANTS if (runs / n / "case.toml").is_file()]
+    if made:                    # which scheme and mesh made the runs (Voellmy: no Coulomb)
+        fig.text(0.995, 0.003, "femchute: " + scheme_note(made), ha="right", va="bottom",
+                 fontsize=6, color="0.45")
     out.mkdir(parents=True, exist_ok=True)
     path = out / "chute_rheologies.png"
     fig.savefig(path, dpi=120)
