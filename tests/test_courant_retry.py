@@ -2,10 +2,10 @@
 (femchute.simulation.Simulation._solve_step) instead of stopping the run.
 
 The paper's no-slip chute with cut cells on 100×25: its second step, Δt = 8.6 ms chosen from
-the inflow's speed, produces a velocity of 2.4 m/s at the inlet corner, a Courant number of
-2.04.  Without the repetition the Courant guard stops the run there (the test shows it by
-setting COURANT_RETRIES = 0); with it the step is solved again with Δt·cfl/2.04 and the run
-goes on, every realised Courant number at most 1."""
+the inflow's speed, accelerates the material at the inlet so that the markers' Courant number
+exceeds 1 (1.01 on the current code).  Without the repetition the Courant guard stops the run
+there (the test shows it by setting COURANT_RETRIES = 0); with it the step is solved again
+with Δt·cfl/Courant and the run goes on, every realised Courant number at most 1."""
 import json
 from pathlib import Path
 
@@ -45,10 +45,20 @@ def test_a_step_that_breaks_the_courant_bound_is_repeated_shorter(tmp_path):
 
 
 def test_without_the_repetition_the_guard_stops_the_same_run(tmp_path, monkeypatch):
+    """The guard judges the step by the Courant number the repetition check computed (at
+    the markers' positions before they moved), so it stops the run at the step the
+    repetition would have repeated, with the same number."""
+    import re
+    sim = build(load_case(CASE, CUT))
+    sim.run(tmp_path / "with", force=True)
+    note = re.search(r"step 2 at t = \S+ s: Courant number (\S+) > 1 with dt",
+                     (tmp_path / "with" / "run.log").read_text())
+    assert note is not None
     monkeypatch.setattr(Simulation, "COURANT_RETRIES", 0)
     sim = build(load_case(CASE, CUT))
-    with pytest.raises(SimulationError, match=r"Courant number 1\.1\d? > 1 after step 2"):
-        sim.run(tmp_path / "run", force=True)
+    with pytest.raises(SimulationError,
+                       match=rf"Courant number {re.escape(note.group(1))} > 1 after step 2"):
+        sim.run(tmp_path / "without", force=True)
 
 
 def test_the_count_of_repeated_steps_survives_a_resume(tmp_path):

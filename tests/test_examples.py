@@ -21,7 +21,9 @@ FIGURES = {
 }
 #: scripts too slow for the test suite (name: reason); none at present
 SLOW: dict[str, str] = {}
-TIMEOUT_S = 180
+#: a guard against a hanging example, not a timing test: rates_table.py takes about 100 s
+#: alone and went past 180 s with another run on the machine's second core
+TIMEOUT_S = 600
 
 
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
