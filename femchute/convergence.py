@@ -209,8 +209,8 @@ def run_levels(case_path, levels, ratio, out_dir, overrides=None, workers=1, str
     for k, (nx, nz) in enumerate(meshes):
         d = out_dir / f"level-{k}"
         dirs.append((d, nx, nz))
-        case = variant_case(case_path, overrides + [f"mesh.nx={nx}", f"mesh.nz={nz}"],
-                            f"level-{k}")
+        level = overrides + level_overrides(base, nx, nz)
+        case = variant_case(case_path, level, f"level-{k}")
         verdict = reuse_verdict(d, case)
         if verdict == "reuse":
             print(f"level {k}: {nx} x {nz}: finished before, skipped", file=stream, flush=True)
@@ -219,8 +219,7 @@ def run_levels(case_path, levels, ratio, out_dir, overrides=None, workers=1, str
             raise RunDirectoryError(verdict)
         t0 = time.perf_counter()
         print(f"level {k}: {nx} x {nz} cells ...", file=stream, flush=True)
-        res = run_variant(str(Path(case_path).resolve()),
-                          overrides + level_overrides(base, nx, nz), str(d), f"level-{k}")
+        res = run_variant(str(Path(case_path).resolve()), level, str(d), f"level-{k}")
         print(f"level {k}: {res.get('status')} in {time.perf_counter() - t0:.1f} s"
               + (f": {res['message']}" if res.get("message") else ""), file=stream, flush=True)
     return dirs
@@ -356,7 +355,8 @@ def converge(case_path, levels, ratio=2.0, out_dir=None, overrides=None, formal_
                         "before in both directions; give a larger ratio")
     from .estimate import check_work
     for nx, nz in meshes:
-        check_work(base.replace(**{"mesh.nx": nx, "mesh.nz": nz}), allow=allow)
+        check_work(load_case(case_path, list(overrides or []) + level_overrides(base, nx, nz)),
+                   allow=allow)
     if average_from is not None:
         end = load_case(case_path, list(overrides or [])).time.end
         if not (math.isfinite(average_from) and 0 <= average_from < end):

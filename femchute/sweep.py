@@ -117,7 +117,8 @@ def _profile_scalars(p, L) -> dict:
     def at_mid(col):
         # NaN (no material) in a neighbouring column gives NaN
         return float(np.interp(xm, x, p[col]))
-    out = {"h_channel_mean": float(np.sum(h) * dx / L), "gamma_mean": at_mid("gamma_mean"),
+    mean = np.sum(h * dx) if np.ndim(dx) else np.sum(h) * dx    # graded: width-weighted
+    out = {"h_channel_mean": float(mean / L), "gamma_mean": at_mid("gamma_mean"),
            "h_mid": at_mid("h"), "u_mean_mid": at_mid("u_mean"),
            "u_surf_mid": at_mid("u_surf"), "u_base_mid": at_mid("u_base")}
     tail = (x >= 0.95 * L) & np.isfinite(p["u_mean"])

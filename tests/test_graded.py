@@ -366,3 +366,33 @@ def test_a_graded_chute_runs_and_writes_its_columns(tmp_path):
     assert summary["status"] == "finished"
     mb = summary["mass_balance"]
     assert abs(mb["error"]) <= mb["bound_injection"]
+
+
+def test_converge_runs_the_levels_of_a_graded_case(tmp_path):
+    """`femchute converge` on a graded case runs every level with its refined segment counts
+    (the check that a finished level may be reused builds each level's case with them too:
+    with nx and nz alone the segment counts no longer summed to them, and the study
+    stopped before its second level), and reuses them on a second call."""
+    from femchute.cli import main
+    args = ["converge", str(ROOT / "cases" / "paper" / "no-slip-graded-coarse.toml"),
+            "--levels", "2", "--ratio", "1.5", "--set", "time.end=0.004",
+            "--out", str(tmp_path / "conv")]
+    assert main(args) == 0
+    fine = load_case(tmp_path / "conv" / "level-1" / "case.toml")
+    assert (fine.mesh.nx, fine.mesh.nz) == (75, 18)
+    assert sum(fine.mesh.x_cells) == 75 and sum(fine.mesh.z_cells) == 18
+    assert main(args) == 0
+
+
+def test_the_channel_mean_weights_graded_columns_by_their_widths():
+    """𝓗 = (1/L) Σ h_i w_i on graded columns: a uniform layer has its own depth, and a
+    layer filling only the first half (of unequal columns) has half of it."""
+    from femchute.sweep import _profile_scalars
+    edges = np.array([0.0, 0.05, 0.15, 0.3, 0.5, 0.75, 1.0])
+    x = 0.5 * (edges[1:] + edges[:-1])
+    ones = np.ones_like(x)
+    p = {"x": x, "h": 0.1 * ones, "gamma_mean": ones, "u_mean": ones, "u_surf": ones,
+         "u_base": ones}
+    assert _profile_scalars(p, 1.0)["h_channel_mean"] == pytest.approx(0.1, rel=1e-14)
+    p["h"] = np.where(x < 0.5, 0.1, 0.0)
+    assert _profile_scalars(p, 1.0)["h_channel_mean"] == pytest.approx(0.05, rel=1e-14)
