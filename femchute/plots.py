@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .grading import is_graded
 from .io import RunDirectory, RunDirectoryError, _new_file_mode
 from .scales import H_REF, Scales, froude_number, time_scale, velocity_scale
 
@@ -260,7 +261,7 @@ def scheme_note(runs) -> str:
     notes = []
     for r in runs:
         c = r.case
-        surface = getattr(getattr(c, "discretisation", None), "surface", None)
+        surface = c.discretisation.surface
         parts = []
         if c.kind in ("chute", "release"):
             parts.append({"cut-cell": "cut cells",
@@ -269,18 +270,13 @@ def scheme_note(runs) -> str:
             parts.append("stick bed" if c.basal.coulomb_model == "stick"
                          else "paper's law (12)")
         parts += [c.discretisation.scheme, f"{c.mesh.nx} × {c.mesh.nz}"
-                  + (" graded" if _graded(c.mesh) else "")]
+                  + (" graded" if is_graded(c) else "")]
         note = ", ".join(parts)
         if surface == "whole-cell" and c.basal.coulomb_model == "paper":
             note = "paper's method: " + note
         if note not in notes:
             notes.append(note)
     return "; ".join(notes)
-
-
-def _graded(mesh) -> bool:
-    return any(getattr(mesh, k, None) for k in ("x_breaks", "x_cells", "x_ratios",
-                                                "z_breaks", "z_cells", "z_ratios"))
 
 
 def _save(fig, out, runs=()) -> Path:

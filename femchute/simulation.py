@@ -119,6 +119,7 @@ class Simulation:
         #: warnings of the last steps for the run log (the writer takes them, RunWriter)
         self.notes: collections.deque = collections.deque(maxlen=1000)
         self.dt_last = 0.0
+        self.step_courant = None    # the last step's Courant number at the markers it moved
         self.dt_range = [math.inf, 0.0]
         self.timings = {"assembly": 0.0, "solve": 0.0, "markers": 0.0, "diagnostics": 0.0,
                         "output": 0.0}
@@ -485,7 +486,7 @@ class Simulation:
         before they moved (:meth:`_solve_step`): evaluated after the move, at positions the
         step carried into faster material, it stopped a sound chute (δ = 35°, 1.01 at
         2.1 m/s) whose repeated-step check had passed."""
-        courant = getattr(self, "step_courant", None)
+        courant = self.step_courant
         if courant is None:                     # a step without fluid cells
             courant = self.dt_last * self.courant_rate()
         if courant > 1.0:
