@@ -45,11 +45,18 @@ def test_generic_cut_assembly_equals_the_fast_q2q1_assembly():
     x_adv, x_old = rng.normal(size=d.n_dofs), rng.normal(size=d.n_dofs)
     args = (x_adv, x_old, 0.01, (3.0, -9.0), lambda D: 0.01 + 0.02 / (D + 0.1),
             lambda xq, ub: 0.4 * np.tanh(ub) + xq)
-    fast, generic = d.assemble(region, *args), d.assemble_generic(region, *args)
+    assert_assemblies_agree(d.assemble(region, *args), d.assemble_generic(region, *args),
+                            ROUND_OFF)
+
+
+def assert_assemblies_agree(fast, generic, tolerance):
+    """The fast and the generic assembly of one step system agree: matrix, friction and
+    normal-force operators and right-hand side within ``tolerance`` × their largest entry,
+    and the same active dofs."""
     for name in ("base", "friction", "normal_force"):
         a, b = getattr(fast, name), getattr(generic, name)
-        assert abs(a - b).max() <= ROUND_OFF * abs(a).max(), name
-    assert np.abs(fast.rhs - generic.rhs).max() <= ROUND_OFF * np.abs(fast.rhs).max()
+        assert abs(a - b).max() <= tolerance * abs(b).max(), name
+    assert np.abs(fast.rhs - generic.rhs).max() <= tolerance * np.abs(generic.rhs).max()
     np.testing.assert_array_equal(fast.active, generic.active)
 
 

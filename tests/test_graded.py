@@ -8,6 +8,7 @@ import pytest
 
 from femchute.cases import CaseError, load_case
 from femchute.grading import grid_lines, mesh_lines, refine_cells, segment_lines
+from test_cut_pairs import assert_assemblies_agree
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYER = ROOT / "cases" / "verification" / "nusselt-film.toml"
@@ -119,13 +120,9 @@ def test_fast_assembly_matches_generic_on_a_graded_grid(periodic):
 
     def fr(xq, ub):
         return 0.4 * np.sign(ub) * (1 + xq), 0.1 * np.abs(ub)
-    a = disc.assemble(active, x_adv, x_old, 1e-3, g, _nu_eff, fr)
-    b = disc.assemble_generic(active, x_adv, x_old, 1e-3, g, _nu_eff, fr)
-    for name in ("base", "friction", "normal_force"):
-        A, B = getattr(a, name), getattr(b, name)
-        assert abs(A - B).max() <= ROUND_OFF * abs(B).max(), name
-    assert np.max(np.abs(a.rhs - b.rhs)) <= ROUND_OFF * np.max(np.abs(b.rhs))
-    np.testing.assert_array_equal(a.active, b.active)
+    assert_assemblies_agree(disc.assemble(active, x_adv, x_old, 1e-3, g, _nu_eff, fr),
+                            disc.assemble_generic(active, x_adv, x_old, 1e-3, g, _nu_eff, fr),
+                            ROUND_OFF)
 
 
 def test_fast_cut_assembly_matches_generic_on_a_graded_grid():
@@ -142,12 +139,8 @@ def test_fast_cut_assembly_matches_generic_on_a_graded_grid():
     x_adv, x_old = rng.normal(size=disc.n_dofs), rng.normal(size=disc.n_dofs)
     args = (x_adv, x_old, 0.01, (3.0, -9.0), lambda D: 0.01 + 0.02 / (D + 0.1),
             lambda xq, ub: 0.4 * np.tanh(ub) + xq)
-    fast, generic = disc.assemble(region, *args), disc.assemble_generic(region, *args)
-    for name in ("base", "friction", "normal_force"):
-        a, b = getattr(fast, name), getattr(generic, name)
-        assert abs(a - b).max() <= ROUND_OFF * abs(a).max(), name
-    assert np.abs(fast.rhs - generic.rhs).max() <= ROUND_OFF * np.abs(fast.rhs).max()
-    np.testing.assert_array_equal(fast.active, generic.active)
+    assert_assemblies_agree(disc.assemble(region, *args), disc.assemble_generic(region, *args),
+                            ROUND_OFF)
 
 
 def test_points_are_located_and_evaluated_on_the_graded_lattice():
