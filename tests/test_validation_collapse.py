@@ -36,3 +36,22 @@ def test_front_interpolates_the_threshold_crossing():
     h = np.array([0.5, 0.21, 0.01 - 0.2, 0.0])
     assert dcm.front(x, h) == pytest.approx(1.5)      # (0.21 - 0.01)/(0.21 + 0.19)
     assert dcm.front(x, np.full(4, 0.5)) == 3.0
+
+
+@pytest.mark.parametrize("variant", sorted(dcm.PEER_VARIANTS))
+def test_every_shipped_peer_variant_has_the_compared_times(variant):
+    """The peer's variants (docs/validation.md, "Is the peer converged?") are read as its own
+    run is: profiles at t* = 1…4 on its cell centres, mass as the column (area a⁻¹ H0²)."""
+    files = sorted((ROOT / "cases" / "validation").glob(f"peer-basilisk-a*-{variant}.csv"))
+    assert files, variant
+    for path in files:
+        a = 0.5 if "a0.5" in path.name else 6.26
+        prof = dcm.peer_profiles(a, variant)
+        x0, h0 = dcm.at_time(prof, 0.25)
+        area = np.sum(h0) * (x0[1] - x0[0])        # cell-centred column sums, units of H0²
+        # the column's area H0²/a as the peer's grid holds it (1.3 % short on H0/12.8)
+        assert area == pytest.approx(1 / a, rel=0.02)
+        for k in (1, 2, 3, 4):
+            x, h = dcm.at_time(prof, k)
+            # and kept by its VOF advection (its own run: within 1e-4)
+            assert np.sum(h) * (x[1] - x[0]) == pytest.approx(area, rel=1e-3)

@@ -64,10 +64,27 @@ def dcm_profiles(a: float) -> dict:
     return out
 
 
-def peer_profiles(a: float) -> dict:
-    """{t*: (x, h)} of the peer's surface at its output times."""
+#: the peer's variants shipped beside its own run (``peer-basilisk-a<a>-<variant>.csv``, each
+#: made from the example with one change; docs/validation.md, "Is the peer converged?"): its
+#: own scheme at other levels; "sharp", the face viscosity of ``granular.h`` not weighted by
+#: the smoothed volume fraction (μ(I) on faces between two cells holding material, the light
+#: fluid's viscosity elsewhere); "d135", the DCM's grain size d = H0/135 at a = 6.26
+PEER_VARIANTS = {
+    "level6": "Basilisk, H0/12.8", "level8": "Basilisk, H0/51.2",
+    "level9": "Basilisk, H0/102.4", "sharp": "Basilisk sharp, H0/25.6",
+    "sharp-level8": "Basilisk sharp, H0/51.2", "d135": "Basilisk d = H0/135, H0/25.6",
+    "d135-level8": "Basilisk d = H0/135, H0/51.2",
+    "sharp-d135": "Basilisk sharp, d = H0/135, H0/25.6",
+    "sharp-d135-level8": "Basilisk sharp, d = H0/135, H0/51.2",
+}
+
+
+def peer_profiles(a: float, variant: str | None = None) -> dict:
+    """{t*: (x, h)} of the peer's surface at its output times (its own run, or one of
+    :data:`PEER_VARIANTS`)."""
     rows: dict = {}
-    with open(HERE / f"peer-basilisk-a{_aspect_key(a)}.csv", newline="") as fh:
+    tail = f"-{variant}" if variant else ""
+    with open(HERE / f"peer-basilisk-a{_aspect_key(a)}{tail}.csv", newline="") as fh:
         for row in csv.DictReader(fh):
             rows.setdefault(float(row["t_star"]), []).append(
                 (float(row["x_over_H0"]), float(row["h_over_H0"])))
@@ -161,6 +178,28 @@ def deposits(run_dirs) -> list[dict]:
     return rows
 
 
+def peer_variant_table(a: float, times=(1, 2, 3, 4)) -> str:
+    """Fronts (Δ vs DCM) and profile errors of the peer's own run and of each shipped variant
+    at aspect ratio ``a``, as a Markdown table."""
+    dcm = dcm_profiles(a)
+    lines = ["| peer | " + " | ".join(f"t* = {t}: front (Δ), error" for t in times) + " |",
+             "|---|" + "---|" * len(times)]
+    for variant in (None, *PEER_VARIANTS):
+        if not (HERE / f"peer-basilisk-a{_aspect_key(a)}"
+                       f"{'-' + variant if variant else ''}.csv").exists():
+            continue
+        prof = peer_profiles(a, variant)
+        cells = []
+        for t in times:
+            mine = at_time(prof, t)
+            f, fd = front(*mine), front(*dcm[t])
+            cells.append(f"{f:.2f} ({(f / fd - 1) * 100:+.1f} %), "
+                         f"{profile_error(*mine, dcm[t]):.3f}")
+        name = PEER_VARIANTS[variant] if variant else "Basilisk, H0/25.6 (its example)"
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def table(rows) -> str:
     """The comparison as a Markdown table."""
     head = ("| run | a | t* | front DCM | peer | femchute (Δ vs DCM) | wall DCM / peer / femchute "
@@ -211,7 +250,12 @@ def main(argv=None) -> int:
     ap.add_argument("--csv", help="write the comparison rows here")
     ap.add_argument("--deposit", action="store_true",
                     help="compare the runs' last outputs with the DCM's deposit instead")
+    ap.add_argument("--peer-variants", action="store_true",
+                    help="also print the fronts and errors of the peer's shipped variants")
     args = ap.parse_args(argv)
+    if args.peer_variants:
+        a, _ = femchute_profiles(args.runs[0])
+        print(peer_variant_table(a), end="\n\n")
     if args.deposit:
         print("| run | a | t* (end) | run-out DCM / peer (t*) / femchute | wall height DCM / peer "
               "/ femchute |\n|---|---|---|---|---|")
