@@ -116,7 +116,7 @@ def test_overrides_in_the_pages_are_valid():
     chute = load_case(ROOT / "cases" / "paper" / "coulomb-d25-coarse.toml")
     layer = load_case(ROOT / "cases" / "verification" / "coulomb-layer.toml")
     # the column-collapse study's overrides (a longer domain) are for released material
-    release = load_case(ROOT / "cases" / "studies" / "column-collapse.toml")
+    release = load_case(ROOT / "cases" / "studies" / "column-collapse-dcm.toml")
     seen = 0
     for page in _pages():
         for item in re.findall(r"--set ([a-z_]+\.[a-z_]+=[^\s`]+)", page.read_text()):

@@ -48,8 +48,8 @@ def test_paper_studies_on_coarse_meshes(tmp_path):
 
 
 def test_the_study_list_holds_the_sweep_studies_only():
-    """cases/studies/ also holds case files of other studies (column-collapse.toml, run by
-    `femchute sweep`); run_studies reads only the files with a [[sweep]] table (it failed with
+    """cases/studies/ also holds case files of other studies (column-collapse-dcm.toml, run by
+    aspect_ratio.py); run_studies reads only the files with a [[sweep]] table (it failed with
     KeyError: 'sweep' on column-collapse.toml before)."""
     names = {s["name"] for s in _run_studies().load_studies()}
     assert names == {"fig10-friction-angle", "fig17-inclination", "fig18-viscosity",

@@ -84,6 +84,21 @@ def run(out: Path, aspects) -> int:
     return status
 
 
+def stop_time(t, energy, every: float, f: float) -> float:
+    """The first output time (multiple of ``every``) at which the kinetic energy ``energy``
+    (per step, at times ``t``) has stayed below f × its running peak at every step since the
+    previous output time (NaN: never): the rule of ``time.stop_kinetic_energy``, so a run
+    stopped at f gives the stop time of every larger threshold too."""
+    t, energy = np.asarray(t, dtype=float), np.asarray(energy, dtype=float)
+    k = np.ceil(t / every * (1 - 1e-9))            # the output interval (k-1, k] of each row
+    peak = np.maximum.accumulate(energy)
+    for kk in np.unique(k[k >= 1]):
+        sel = k == kk
+        if energy[sel].max() < f * peak[sel][-1]:
+            return float(t[sel][-1])
+    return math.nan
+
+
 def deposit(run_dir) -> dict:
     """a, run-out, H∞/H0, t∞, how the run ended and the mass that left the domain."""
     from femchute.io import read_run
@@ -92,7 +107,14 @@ def deposit(run_dir) -> dict:
     last = prof[max(prof)]
     half_width = 1.0 / a
     details = r.summary.get("details", {})
-    return dict(a=a, dir=Path(run_dir), runout=(dcm.front(*last) - half_width) / half_width,
+    T = math.sqrt(r.case.initial.depth / r.case.geometry.gravity)
+    t_f2 = stop_time(r.timeseries["t"], r.timeseries["kinetic_energy"], r.case.output.every,
+                     1e-2) / T
+    at_f2 = dcm.at_time(prof, t_f2) if math.isfinite(t_f2) else None
+    runout_f2 = ((dcm.front(*at_f2) - half_width) / half_width if at_f2 is not None
+                 else math.nan)
+    return dict(t_stop_f2=t_f2, runout_f2=runout_f2, a=a, dir=Path(run_dir),
+                runout=(dcm.front(*last) - half_width) / half_width,
                 wall=float(last[1][0]), t_stop=max(prof), profile=last,
                 stopped_by=details.get("stopped_by", "?"),
                 outflow=r.summary["mass_balance"]["outflow"],
@@ -120,14 +142,15 @@ def report(out: Path, figures: Path | None) -> int:
             print(f"{d.name}: no finished run, left out", file=sys.stderr)
     rows = sorted((deposit(d) for d in dirs if finished(d)), key=lambda r: r["a"])
     print("| a | H0/d | run-out (x_f − L0)/L0 | DCM | H∞/H0 | DCM | t∞/√(H0/g) | ended by "
-          "| outflow (m²) | steps | wall time (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| f = 10⁻²: t∞, run-out | outflow (m²) | steps | wall time (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ref = dcm_deposit(r["a"]) if any(abs(r["a"] - k) < 0.01 for k in (0.5, 6.26)) else None
         ro = f"{ref[0]:.2f} ({(r['runout'] / ref[0] - 1) * 100:+.0f} %)" if ref else "–"
         wa = f"{ref[1]:.3f} ({(r['wall'] / ref[1] - 1) * 100:+.0f} %)" if ref else "–"
         print(f"| {r['a']:.3g} | {H0 / r['d']:.0f} | {r['runout']:.2f} | {ro} | {r['wall']:.3f} "
-              f"| {wa} | {r['t_stop']:.2f} | {r['stopped_by']} | {r['outflow']:.1e} "
+              f"| {wa} | {r['t_stop']:.2f} | {r['stopped_by']} "
+              f"| {r['t_stop_f2']:.2f}, {r['runout_f2']:.2f} | {r['outflow']:.1e} "
               f"| {r['steps']} | {r['wall_time']:.0f} |")
     a = np.array([r["a"] for r in rows])
     ro = np.array([r["runout"] for r in rows])
@@ -138,6 +161,17 @@ def report(out: Path, figures: Path | None) -> int:
         for lo, hi in zip(rows[:-1], rows[1:]):
             print(f"  local run-out slope {lo['a']:g} → {hi['a']:g}: "
                   f"{slope([lo['a'], hi['a']], [lo['runout'], hi['runout']]):.2f}")
+    print("\n| a | run-out | 1.2a (a ≲ 2.3) / 1.9a^(2/3) | Sarlin et al. 1.85a (a ≤ 3) / "
+          "2.67a^(2/3) | H∞/L0 | Sarlin et al. a (a ≤ 0.8) / 0.93a^(1/3) |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        a_ = r["a"]
+        lube = 1.2 * a_ if a_ <= 2.3 else 1.9 * a_ ** (2 / 3)
+        sarlin = 1.85 * a_ if a_ <= 3 else 2.67 * a_ ** (2 / 3)
+        hl = r["wall"] * a_
+        sh = a_ if a_ <= 0.8 else 0.93 * a_ ** (1 / 3)
+        print(f"| {a_:g} | {r['runout']:.2f} | {lube:.2f}: {r['runout'] / lube:.2f} | "
+              f"{sarlin:.2f}: {r['runout'] / sarlin:.2f} | {hl:.2f} | {sh:.2f}: {hl / sh:.2f} |")
     if figures is not None and rows:
         figure(rows, figures)
     return 0

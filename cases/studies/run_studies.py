@@ -28,7 +28,7 @@ def load_studies(only=None):
     studies = []
     for path in sorted(HERE.glob("*.toml")):
         spec = tomllib.loads(path.read_text())
-        if "sweep" not in spec:         # a case file of another study (column-collapse.toml)
+        if "sweep" not in spec:         # a case file of another study (column-collapse-dcm.toml)
             continue
         spec["name"] = path.stem
         spec["path"] = path

@@ -228,10 +228,10 @@ def figure(run_dirs, path, times=(1, 2, 3, 4)) -> None:
         theirs = at_time(peer, t)
         if theirs is not None:
             ax.plot(*theirs, "k--", lw=1, label="Basilisk μ(I) (H0/25.6)")
-        for run_dir in run_dirs:
+        for i, run_dir in enumerate(run_dirs):        # one colour per run on every panel
             mine = at_time(femchute_profiles(run_dir)[1], t)
             if mine is not None:
-                ax.plot(*mine, lw=1.2, label=f"femchute {Path(run_dir).name}")
+                ax.plot(*mine, lw=1.2, color=f"C{i}", label=f"femchute {Path(run_dir).name}")
         ax.set_ylabel("h / H0")
         ax.text(0.98, 0.8, f"t* = {t}", transform=ax.transAxes, ha="right")
         ax.set_xlim(0, xmax)
