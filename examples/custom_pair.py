@@ -31,9 +31,10 @@ from femchute.simulation import build
 
 
 # 1. The new pair: a name, the rates it should show in tests/test_manufactured.py, the
-#    quadrature, the pressure element, and the pressure at points (bilinear in each cell, on
-#    the (nx + 1) × (nz + 1) lattice ``_q1`` of pressure nodes that StructuredLattice builds
-#    for a continuous vertex-based pressure).
+#    quadrature, the pressure element, and the pressure at points (bilinear in each cell of
+#    the point, which ``locate`` finds, on the (nx + 1) × (nz + 1) lattice
+#    ``pressure_nodes`` of pressure nodes that StructuredLattice builds for a continuous
+#    vertex-based pressure).  Every member used is public and documented on the bases.
 @register
 class Q2Q1Gauss5(Q2Lattice):
     """Taylor–Hood Q2–Q1 with 5 × 5 Gauss points per cell (example of an outside pair)."""
@@ -42,13 +43,13 @@ class Q2Q1Gauss5(Q2Lattice):
     expected_rates = {"velocity_L2": 3.0, "velocity_H1": 2.0, "pressure_L2": 2.0}
     intorder = 8
 
-    def _pressure_element(self):
+    def make_pressure_element(self):
         return ElementQuad1()
 
     def pressure_at(self, x, points) -> np.ndarray:
         """(n,) kinematic pressure (m²/s²) at points (n, 2) (m), bilinear in each cell."""
-        i, j, s, t = self._locate(points)
-        p = x[self.n_velocity:][self._q1]                       # (nx + 1, nz + 1) values
+        i, j, s, t = self.locate(points)
+        p = x[self.n_velocity:][self.pressure_nodes]            # (nx + 1, nz + 1) values
         return ((1 - s) * (1 - t) * p[i, j] + s * (1 - t) * p[i + 1, j]
                 + (1 - s) * t * p[i, j + 1] + s * t * p[i + 1, j + 1])
 

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CutQuadrature", "FluidRegion", "surface_heights", "fluid_region", "triangle_rules",
-           "multivalued_columns"]
+__all__ = ["CutQuadrature", "FluidRegion", "require_region", "surface_heights", "fluid_region",
+           "triangle_rules", "multivalued_columns"]
 
 #: Gauss points per piece along x and through the fluid height
 N_S, N_T = 4, 3
@@ -66,13 +66,55 @@ class CutQuadrature:
 
 @dataclass
 class FluidRegion:
-    """The cells a step is assembled on (``cells``, sorted: full and cut) and the quadrature
-    of the cut ones (``cut``, None when every cell is full)."""
+    """Where the fluid is: the one type a step is assembled on.
+
+    ``cells`` (sorted, distinct grid cells e = i nz + j: full and cut) and the quadrature of
+    the cut ones (``cut``, None when every cell is full).  Every free-surface strategy
+    returns one (:meth:`femchute.surface.FreeSurface.fluid_cells`), the steppers and the
+    element pairs take one (:meth:`femchute.discretisation.Discretisation.assemble`); a
+    region of whole cells is :meth:`whole`.  ``len(region)`` is the number of cells and
+    ``np.asarray(region)`` its ``cells``."""
     cells: np.ndarray
     cut: CutQuadrature | None = None
 
+    @classmethod
+    def whole(cls, cells) -> "FluidRegion":
+        """The region of the grid cells ``cells`` (any integer array-like), every one full
+        (no cut part); the cells are sorted and made distinct."""
+        cells = np.asarray(cells)
+        if cells.dtype.kind not in "iu" and cells.size:
+            raise TypeError(f"FluidRegion.whole: cell indices must be integers, got "
+                            f"dtype {cells.dtype}")
+        return cls(np.unique(cells.astype(np.int64).ravel()), None)
+
+    @classmethod
+    def of(cls, region) -> "FluidRegion":
+        """``region`` itself if it is a FluidRegion; an integer array-like of cell indices as
+        :meth:`whole` (the tolerant conversion of the public entry points,
+        :meth:`femchute.discretisation.Discretisation.assemble` and
+        :meth:`femchute.stepper.Stepper.step`); anything else is a TypeError."""
+        if isinstance(region, cls):
+            return region
+        if isinstance(region, (np.ndarray, list, tuple, range)):
+            return cls.whole(region)
+        raise TypeError(f"expected a femchute.cutcell.FluidRegion (or an integer array of "
+                        f"whole cells), got {type(region).__name__}")
+
     def __len__(self) -> int:
         return len(self.cells)
+
+    def __array__(self, dtype=None, copy=None):
+        return np.asarray(self.cells, dtype=dtype)
+
+
+def require_region(region, where: str) -> FluidRegion:
+    """``region`` if it is a :class:`FluidRegion`, else a TypeError naming ``where`` (the
+    internal members take only the one type; convert with :meth:`FluidRegion.of`)."""
+    if not isinstance(region, FluidRegion):
+        raise TypeError(f"{where} takes a femchute.cutcell.FluidRegion "
+                        f"(FluidRegion.whole(cells) for whole cells), got "
+                        f"{type(region).__name__}")
+    return region
 
 
 def surface_heights(h_centres: np.ndarray, inlet_height: float = 0.0,

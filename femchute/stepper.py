@@ -2,7 +2,7 @@
 
 A stepper is bound once to a :class:`StepProblem` (discretisation, Dirichlet dofs, bed law,
 gravity, viscosity, Picard settings, linear solver) and then advances a state by
-``step(x_old, dt, active_cells)``.  The steppers shipped are the semi-implicit BDF family of
+``step(x_old, dt, region)``.  The steppers shipped are the semi-implicit BDF family of
 docs/theory-fem.md ("Time discretisation"): advecting velocity and ν_eff lagged
 (Oseen/Picard), one linear solve per step unless Picard sweeps or stick/slip changes
 (docs/theory-bed.md) ask for more; the re-solves of a stick/slip change keep the
@@ -24,6 +24,7 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 
+from .cutcell import FluidRegion, require_region
 from .linsolve import LinearSolver, RowUpdatedSolver, resolve_solver, solve
 from .registry import Registry
 
@@ -176,20 +177,23 @@ def _norm(v) -> float:
     return float(np.sqrt(np.add.reduce(v * v)))
 
 
-def step_sweeps(problem, active_cells, x_start, x_mass, dt_mass, friction):
-    """The solves of one step of ``problem`` (a :class:`StepProblem`) on ``active_cells``
-    (cell indices, or a :class:`femchute.cutcell.FluidRegion` with the cut cells' quadrature).
+def step_sweeps(problem, region: FluidRegion, x_start, x_mass, dt_mass, friction):
+    """The solves of one step of ``problem`` (a :class:`StepProblem`) on the fluid region
+    ``region`` (a :class:`femchute.cutcell.FluidRegion`: the cells and the cut cells'
+    quadrature).
 
     Assemble with the lagged fields (advecting velocity, ν_eff) of the linearisation point,
     first ``x_start``, and the mass term (u − x_mass)/dt_mass (docs/theory-fem.md, "Time
     discretisation"), solve with the Dirichlet and stuck bed dofs, update the bed law's
     stick/slip states (docs/theory-bed.md).  While the states change, solve again with the
     same linearisation point: only the friction and the stuck dofs differ, so the system
-    keeps its base (``system.with_friction``, where the discretisation has it; else the
-    same assembly is repeated).  Once they settle, a Picard sweep is done: repeat from the
-    new iterate while sweeps remain and the relative change of u from the linearisation
-    point is above ``problem.picard_tolerance``.  ``friction()`` gives the bed friction
-    callable of the current sweep.  Returns (x_new, StepInfo)."""
+    keeps its base (:meth:`StepSystem.with_friction
+    <femchute.discretisation.StepSystem.with_friction>`: a fast rebuild where the pair
+    has one, else the same assembly repeated).  Once they settle, a Picard sweep is done:
+    repeat from the new iterate while sweeps remain and the relative change of u from the
+    linearisation point is above ``problem.picard_tolerance``.  ``friction()`` gives the bed
+    friction callable of the current sweep.  Returns (x_new, StepInfo)."""
+    require_region(region, "step_sweeps")
     info = StepInfo()
     disc, bed_law = problem.disc, problem.bed
     rep = disc.representative
@@ -203,18 +207,22 @@ def step_sweeps(problem, active_cells, x_start, x_mass, dt_mass, friction):
     x_new = x_start
     updater = _row_updater(problem, ordering)
     if problem.start_viscosity is not None and _strain_free(x_start, nu):
-        x_lin = _start_predictor(problem, active_cells, x_start, x_mass, dt_mass, friction,
+        x_lin = _start_predictor(problem, region, x_start, x_mass, dt_mass, friction,
                                  rep, ordering, info)
+
+    def assemble(friction_of):            # at the linearisation point of the current sweep
+        return disc.assemble(region, x_lin, x_mass, dt_mass, problem.gravity,
+                             problem.viscosity_of, friction_of)
+
     for _ in range(max_sweeps):
         t0 = time.perf_counter()
-        renew = getattr(system, "with_friction", None)
-        if renew is not None:
-            system = renew(friction())
-        else:
-            system = disc.assemble(active_cells, x_lin, x_mass, dt_mass, problem.gravity,
-                                   problem.viscosity_of, friction())
-            if updater is not None:
-                updater.A = None          # a new linearisation: factorise afresh
+        if system is None:
+            renewed = assemble(friction())
+        else:                             # same linearisation: rebuild the friction only
+            renewed = system.with_friction(friction(), assemble)
+        if updater is not None and (system is None or renewed.base is not system.base):
+            updater.A = None              # a new base matrix: factorise afresh
+        system = renewed
         t1 = time.perf_counter()
         stick = bed_law.stick_dofs()
         if updater is not None:
@@ -252,8 +260,7 @@ def _strain_free(x, n_velocity) -> bool:
     return bool(np.all(u[0::2] == u[0]) and np.all(u[1::2] == u[1]))
 
 
-def _start_predictor(problem, active_cells, x_start, x_mass, dt_mass, friction, rep, ordering,
-                     info):
+def _start_predictor(problem, region, x_start, x_mass, dt_mass, friction, rep, ordering, info):
     """The step solved with the Newtonian ν_eff = ``problem.start_viscosity`` from a
     strain-free ``x_start``: the linearisation point of the step's first sweep, whose ν_eff
     then comes from a strain rate (a material below its yield stress returns to the rigid
@@ -263,7 +270,7 @@ def _start_predictor(problem, active_cells, x_start, x_mass, dt_mass, friction, 
     def newtonian(norm_D):
         return np.full(np.shape(norm_D), nu0)
     t0 = time.perf_counter()
-    system = problem.disc.assemble(active_cells, x_start, x_mass, dt_mass, problem.gravity,
+    system = problem.disc.assemble(region, x_start, x_mass, dt_mass, problem.gravity,
                                    newtonian, friction())
     t1 = time.perf_counter()
     x = _solve_with_stuck_removed(system, problem, problem.bed.stick_dofs(), rep, ordering)
@@ -286,11 +293,14 @@ class Stepper(ABC):
         self.problem = problem
 
     @abstractmethod
-    def step(self, x_old, dt, active_cells, *, picard_iterations=None,
+    def step(self, x_old, dt, region: FluidRegion, *, picard_iterations=None,
              picard_tolerance=None) -> tuple[np.ndarray, StepInfo]:
-        """Advance x_old by dt (s; math.inf: the steady problem) on ``active_cells``;
-        returns (x_new, StepInfo).  ``picard_iterations``, ``picard_tolerance``: None for
-        the problem's values."""
+        """Advance x_old by dt (s; math.inf: the steady problem) on the fluid region
+        ``region`` (a :class:`~femchute.cutcell.FluidRegion`; an integer array of whole cells
+        is accepted at this public entry point and converted by
+        :meth:`FluidRegion.of <femchute.cutcell.FluidRegion.of>`, anything else is a
+        TypeError); returns (x_new, StepInfo).  ``picard_iterations``, ``picard_tolerance``:
+        None for the problem's values."""
 
     def reset(self) -> None:
         """Forget the history (a one-step stepper has none)."""
@@ -377,12 +387,13 @@ class BDF(Stepper):
         raise ValueError(f"no BDF coefficients through {len(dts) + 1} levels")
 
     def step(self, x_old, dt, active_cells, *, picard_iterations=None, picard_tolerance=None):
-        """Advance x_old by dt (s; math.inf: the steady problem); returns (x_new, StepInfo).
+        """Advance x_old by dt (s; math.inf: the steady problem) on ``active_cells`` (as for
+        :meth:`Stepper.step`); returns (x_new, StepInfo).
         The first step (and every step after a restart, see :meth:`_history_usable`) is a
         backward-Euler step; the loop of solves is :func:`step_sweeps`."""
         problem = self._problem_for(picard_iterations, picard_tolerance)
-        region = active_cells                   # cell indices, or a cutcell.FluidRegion
-        active_cells = np.asarray(getattr(region, "cells", region))
+        region = FluidRegion.of(active_cells)
+        active_cells = region.cells
         past = self._past(x_old, dt, active_cells)
         if len(past) < self.order - 1:
             self.restarts += 1

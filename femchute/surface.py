@@ -23,7 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-from .cutcell import fluid_region
+from .cutcell import FluidRegion, fluid_region
 from .markers import Injector, MarkerSet, OverlayGrid, inflow_profile
 
 __all__ = ["FreeSurface", "MarkerTracked", "MarkerSurface", "ReleasedMaterial", "FixedLayer",
@@ -42,9 +42,10 @@ class FreeSurface(ABC):
         self.wall_time = 0.0
 
     @abstractmethod
-    def fluid_cells(self):
-        """The cells holding material now: sorted indices e = i nz + j, or a
-        :class:`~femchute.cutcell.FluidRegion` (the cells and the cut cells' quadrature)."""
+    def fluid_cells(self) -> FluidRegion:
+        """The cells holding material now, as the :class:`~femchute.cutcell.FluidRegion` the
+        step is assembled on (the cells e = i nz + j and the cut cells' quadrature; whole
+        cells only: :meth:`FluidRegion.whole <femchute.cutcell.FluidRegion.whole>`)."""
 
     def inlet_conditions(self, disc) -> tuple[np.ndarray, np.ndarray]:
         """(dofs, values): Dirichlet velocity conditions imposed by the inflow (none here)."""
@@ -110,10 +111,11 @@ class FixedLayer(FreeSurface):
     def __init__(self, grid: OverlayGrid, initial_velocity: float):
         super().__init__(grid)
         self.initial_velocity = initial_velocity
-        self._cells = np.arange(grid.ncells)
+        self._region = FluidRegion.whole(np.arange(grid.ncells))
 
-    def fluid_cells(self) -> np.ndarray:
-        return self._cells
+    def fluid_cells(self) -> FluidRegion:
+        """Every cell of the grid, whole."""
+        return self._region
 
     def initial_solution(self, disc) -> np.ndarray:
         u0 = self.initial_velocity
@@ -163,8 +165,9 @@ class MarkerTracked(FreeSurface):
             return counts * self.markers.area / g.cell_areas()
         return counts * self.markers.area / (g.dx * g.dz)
 
-    def fluid_cells(self):
-        """The cut-cell :class:`~femchute.cutcell.FluidRegion`, or the cells holding a marker."""
+    def fluid_cells(self) -> FluidRegion:
+        """The cut-cell :class:`~femchute.cutcell.FluidRegion`, or the whole cells holding a
+        marker."""
         t0 = time.perf_counter()
         g = self.grid
         if self.cut_cells:
@@ -174,7 +177,7 @@ class MarkerTracked(FreeSurface):
                                  marker_fraction=phi,
                                  lines=(g.x_lines, g.z_lines) if g.graded else None)
         else:
-            cells = np.nonzero(self.markers.fluid_cells(g))[0]
+            cells = FluidRegion.whole(np.nonzero(self.markers.fluid_cells(g))[0])
         self.wall_time += time.perf_counter() - t0
         return cells
 

@@ -25,7 +25,7 @@ from femchute.basal import CoulombStick
 from femchute.cases import load_case
 from femchute.cutcell import fluid_region
 from femchute.discretisation import TaylorHoodQ2Q1
-from femchute.discretisation.lattice import _lagrange2, _lagrange2_d
+from femchute.discretisation.lattice import lagrange2, lagrange2_d
 from femchute.rheology import effective_viscosity, strain_rate_norm, viscosity_at
 from femchute.simulation import build
 from femchute.stepper import solve_constrained
@@ -422,5 +422,5 @@ def test_scalar_bases_are_the_vector_bases_components():
     np.testing.assert_array_equal(Phi[:, k, 1 - comp], 0.0 * phi[:, m])
     np.testing.assert_array_equal(dPhi[:, k, comp], dphi[:, m])
     np.testing.assert_array_equal(Psi, Psi_ref)
-    assert np.allclose(_lagrange2(np.array([0.0, 0.5, 1.0])), np.eye(3))
-    assert np.allclose(_lagrange2_d(np.array([0.5])).ravel(), [-1.0, 0.0, 1.0])
+    assert np.allclose(lagrange2(np.array([0.0, 0.5, 1.0])), np.eye(3))
+    assert np.allclose(lagrange2_d(np.array([0.5])).ravel(), [-1.0, 0.0, 1.0])

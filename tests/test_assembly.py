@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from femchute.cutcell import FluidRegion
 from femchute.discretisation import TaylorHoodQ2Q1
 from femchute.rheology import effective_viscosity
 
@@ -28,7 +29,7 @@ def test_fast_assembly_matches_generic(periodic):
     def fr(xq, ub):
         return 0.4 * np.sign(ub) * (1 + xq)
     a = disc.assemble(active, x_adv, x_old, 1e-3, g, nu_eff, fr)
-    b = disc.assemble_generic(active, x_adv, x_old, 1e-3, g, nu_eff, fr)
+    b = disc.assemble_generic(FluidRegion.whole(active), x_adv, x_old, 1e-3, g, nu_eff, fr)
     for name in ("base", "friction", "normal_force"):
         A, B = getattr(a, name), getattr(b, name)
         scale = abs(B).max()

@@ -148,7 +148,7 @@ def test_a_dry_triangle_of_a_cut_cell_keeps_no_pressure_dof_of_its_own():
     np.testing.assert_allclose(region.cut.tau[0], [0.0, 0.0, 0.15])
     x = np.zeros(d.n_dofs)
     system = d.assemble(region, x, x, 1e-3, (0.0, -G), lambda D: 0.01 + 0 * D)
-    corner = d.n_velocity + d._q1[0, 1]     # top-left vertex of the first cell: dry
+    corner = d.n_velocity + d.pressure_nodes[0, 1]     # top-left vertex of the first cell: dry
     assert corner not in system.active
     A = system.matrix.tocsr()[system.active][:, system.active]
     assert np.all(np.abs(A).sum(axis=1) > 0)   # no empty row among the kept dofs

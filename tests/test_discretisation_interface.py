@@ -1,12 +1,12 @@
 """The discretisation package's structure: every registered pair implements the abstract base
 :class:`femchute.discretisation.Discretisation` completely, the pairs inherit only members they
-can use, the package has no import cycle, and ``femchute.pairs`` still re-exports the pairs.
+can use, the package has no import cycle (module- or function-level), the cut-cell assembly
+uses only the pair's public members, and "where the fluid is" is one type.
 
 What the pairs compute is tests/test_discretisations.py, tests/test_assembly.py and
 tests/test_manufactured.py.
 """
 import ast
-import importlib
 import inspect
 import subprocess
 import sys
@@ -93,10 +93,11 @@ def test_each_submodule_imports_first_in_a_fresh_interpreter(module):
 
 
 def _intra_package_imports(path):
-    """Submodules of the package that the module at ``path`` imports at module level; '' for
-    the package itself (its __init__, which imports every submodule)."""
+    """Submodules of the package that the module at ``path`` imports anywhere (module level,
+    or inside a function or class: a deferred import closes a cycle as well); '' for the
+    package itself (its __init__, which imports every submodule)."""
     out = set()
-    for node in ast.parse(path.read_text()).body:
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom) and node.level == 1:
             if node.module:
                 out.add(node.module.split(".")[0])
@@ -107,17 +108,19 @@ def _intra_package_imports(path):
                 node.module == "femchute.discretisation"
                 or node.module.startswith("femchute.discretisation.")):
             out.add(node.module[len("femchute.discretisation."):].split(".")[0])
-        elif isinstance(node, ast.ImportFrom) and node.level == 2 and node.module == "pairs":
-            out.add("..pairs")
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.startswith("femchute.discretisation."):
+                    out.add(alias.name[len("femchute.discretisation."):].split(".")[0])
     return out
 
 
 def test_no_import_cycle():
     """The submodules import each other along an acyclic graph, never the package __init__
-    (which imports them) nor femchute.pairs (which imports the package)."""
+    (which imports them); imports inside functions count."""
     graph = {m: _intra_package_imports(PACKAGE / f"{m}.py") for m in SUBMODULES}
     for m, deps in graph.items():
-        assert "" not in deps and "..pairs" not in deps, (m, deps)
+        assert "" not in deps, (m, deps)
         assert deps <= set(SUBMODULES), (m, deps)
     done, visiting = set(), []
 
@@ -135,9 +138,66 @@ def test_no_import_cycle():
         visit(m)
 
 
-def test_pairs_module_reexports_the_pairs():
-    pairs = importlib.import_module("femchute.pairs")
-    assert pairs.TaylorHoodP2P1 is fd.TaylorHoodP2P1 and pairs.Q2P1Disc is fd.Q2P1Disc
-    assert pairs.ElementQuadP1Disc is fd.ElementQuadP1Disc
-    assert pairs.LatticePair is StructuredLattice
+def test_the_import_reader_sees_function_level_imports(tmp_path):
+    """A deferred import (inside a function) is an edge of the graph too: the cycle that
+    lattice -> cut_generic -> lattice once was, with the first import inside a method."""
+    module = tmp_path / "m.py"
+    module.write_text("from .base import X\n\n\ndef f():\n    from .cut_generic import g\n"
+                      "    import femchute.discretisation.system\n    return g\n")
+    assert _intra_package_imports(module) == {"base", "cut_generic", "system"}
+
+
+def test_the_pairs_register_in_order_and_the_shim_is_gone():
     assert list(schemes())[:3] == ["taylor-hood-q2q1", "taylor-hood-p2p1", "q2-p1disc"]
+    assert not (PACKAGE.parent / "pairs.py").exists()       # the re-export shim is gone
+
+
+def test_the_cut_assembly_uses_only_public_members_of_the_pair():
+    """cut_generic reads a pair only through its declared public members (no ``disc._x``),
+    and no module of the package imports a private name of another."""
+    source = (PACKAGE / "cut_generic.py").read_text()
+    private = {node.attr for node in ast.walk(ast.parse(source))
+               if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+               and node.value.id == "disc" and node.attr.startswith("_")}
+    assert not private, private
+    for m in SUBMODULES:
+        for node in ast.walk(ast.parse((PACKAGE / f"{m}.py").read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level >= 1:
+                names = [a.name for a in node.names if a.name.startswith("_")]
+                assert not names, (m, node.module, names)
+
+
+def test_the_custom_pair_example_uses_no_private_name():
+    source = (PACKAGE.parent.parent / "examples" / "custom_pair.py").read_text()
+    tree = ast.parse(source)
+    private = sorted({node.attr for node in ast.walk(tree)
+                      if isinstance(node, ast.Attribute) and node.attr.startswith("_")
+                      and not node.attr.startswith("__")}
+                     | {node.name for node in ast.walk(tree)
+                        if isinstance(node, ast.FunctionDef) and node.name.startswith("_")
+                        and not node.name.startswith("__")})
+    assert not private, private
+
+
+@pytest.mark.parametrize("name", SCHEMES)
+def test_where_the_fluid_is_is_one_type(name):
+    """Every pair assembles a FluidRegion; the public ``assemble`` also takes an integer
+    array of whole cells (the same system), the internal members take only the region and
+    name it in a TypeError."""
+    from femchute.cutcell import FluidRegion
+    disc = schemes()[name](1.0, 0.5, 3, 2)
+    cells = np.array([0, 1, 2, 4])
+    region = FluidRegion.whole(cells[::-1])
+    assert region.cut is None and region.cells.tolist() == cells.tolist()
+    assert np.asarray(region).tolist() == cells.tolist() and len(region) == 4
+    assert FluidRegion.of(region) is region
+    x = disc.interpolate(velocity=lambda X, Z: (X * Z, -Z), pressure=lambda X, Z: 1 - Z)
+    args = (x, x, 1e-3, (1.0, -2.0), lambda d: 0.01 + 0 * d)
+    a, b = disc.assemble(region, *args), disc.assemble(cells, *args)
+    assert abs(a.matrix - b.matrix).max() == 0.0 and np.array_equal(a.rhs, b.rhs)
+    with pytest.raises(TypeError, match="FluidRegion"):
+        disc.assemble({"cells": cells}, *args)
+    with pytest.raises(TypeError, match="assemble_generic takes a femchute.cutcell.FluidRegion"):
+        disc.assemble_generic(cells, *args)
+    with pytest.raises(TypeError, match="integers"):
+        FluidRegion.whole(np.array([0.5]))

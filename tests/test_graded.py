@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from femchute.cases import CaseError, load_case
+from femchute.cutcell import FluidRegion
 from femchute.grading import grid_lines, mesh_lines, refine_cells, segment_lines
 from test_cut_pairs import assert_assemblies_agree
 
@@ -120,8 +121,9 @@ def test_fast_assembly_matches_generic_on_a_graded_grid(periodic):
 
     def fr(xq, ub):
         return 0.4 * np.sign(ub) * (1 + xq), 0.1 * np.abs(ub)
-    assert_assemblies_agree(disc.assemble(active, x_adv, x_old, 1e-3, g, _nu_eff, fr),
-                            disc.assemble_generic(active, x_adv, x_old, 1e-3, g, _nu_eff, fr),
+    region = FluidRegion.whole(active)
+    assert_assemblies_agree(disc.assemble(region, x_adv, x_old, 1e-3, g, _nu_eff, fr),
+                            disc.assemble_generic(region, x_adv, x_old, 1e-3, g, _nu_eff, fr),
                             ROUND_OFF)
 
 

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from femchute.cases import CaseError, load_case, parse_case
+from femchute.cutcell import FluidRegion
 from femchute.discretisation import TaylorHoodQ2Q1
 from femchute.rheology import (Bingham, MuI, PressureYield, effective_viscosity, make_rheology,
                                rheologies, viscosity_at)
@@ -165,8 +166,8 @@ def test_fast_assembly_matches_generic_with_the_pressure():
     for rheology in (MuI(1e-3, 100.0, 0.38, 0.26, 0.3, 0.04), PressureYield(1e-3, 50.0, 30.0)):
         a = disc.assemble(active, x_adv, x_old, 1e-3, (6.0, -7.0), rheology,
                           lambda xq, ub: 0.4 * np.sign(ub))
-        b = disc.assemble_generic(active, x_adv, x_old, 1e-3, (6.0, -7.0), rheology,
-                                  lambda xq, ub: 0.4 * np.sign(ub))
+        b = disc.assemble_generic(FluidRegion.whole(active), x_adv, x_old, 1e-3, (6.0, -7.0),
+                                  rheology, lambda xq, ub: 0.4 * np.sign(ub))
         for name in ("base", "friction", "normal_force"):
             A, B = getattr(a, name), getattr(b, name)
             assert abs(A - B).max() <= 1e-12 * abs(B).max(), name

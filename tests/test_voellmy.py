@@ -17,6 +17,7 @@ import pytest
 
 from femchute.basal import CoulombStick, Voellmy, make_bed_law
 from femchute.cases import Basal, CaseError, load_case
+from femchute.cutcell import FluidRegion
 from femchute.discretisation import TaylorHoodQ2Q1
 from femchute.rheology import effective_viscosity
 from femchute.simulation import build
@@ -194,7 +195,8 @@ def test_fast_assembly_matches_generic_with_the_drag():
     def friction(xq, ub):
         return 0.4 * np.sign(ub), 0.3 * np.abs(ub) * (1 + xq)
     a = disc.assemble(active, x_adv, x_old, 1e-3, (6.0, -7.0), nu, friction)
-    b = disc.assemble_generic(active, x_adv, x_old, 1e-3, (6.0, -7.0), nu, friction)
+    b = disc.assemble_generic(FluidRegion.whole(active), x_adv, x_old, 1e-3, (6.0, -7.0), nu,
+                              friction)
     A, B = a.friction, b.friction
     assert abs(A - B).max() <= 1e-12 * abs(B).max()
     no_drag = disc.assemble(active, x_adv, x_old, 1e-3, (6.0, -7.0), nu,

@@ -2,7 +2,8 @@
 
 The time steppers, the bed laws, the free surface, the diagnostics and the output writers see a
 discretisation only through :class:`Discretisation` (members, units and conventions are listed
-there); the case key ``discretisation.scheme`` selects a registered pair by name (see
+there); where the fluid is reaches a pair as one type, :class:`femchute.cutcell.FluidRegion`.
+The case key ``discretisation.scheme`` selects a registered pair by name (see
 docs/theory-fem.md for the method, docs/case-reference.md for the registered names).
 
 Modules:
@@ -10,6 +11,10 @@ Modules:
 * :mod:`~femchute.discretisation.base`: :class:`Discretisation` and the registry
   (:func:`register`, :func:`get_scheme`, :func:`schemes`);
 * :mod:`~femchute.discretisation.system`: :class:`StepSystem`, what ``assemble`` returns;
+* :mod:`~femchute.discretisation.assembly`: what every assembly shares (dof-set union, the
+  bed law's friction value split into c_F and k_D);
+* :mod:`~femchute.discretisation.cut_generic`: the cut cells of every lattice pair through
+  the pair's declared cut-cell members (:class:`StructuredLattice`);
 * :mod:`~femchute.discretisation.lattice`: :class:`StructuredLattice`, the shared
   implementation for pairs on the structured grid (node lattices, point location, periodic
   map, dof sets, velocity extension, interpolation, output grid, errors, generic assembly),

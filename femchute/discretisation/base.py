@@ -15,6 +15,8 @@ Conventions shared by all pairs:
   components interleaved (dof 2k is u, 2k + 1 is w of velocity node k);
 * *cells* are the nx × nz rectangles of the overlay grid, indexed e = i nz + j (column i,
   row j, as ``MeshQuad.init_tensor``), whatever the mesh elements of the pair are;
+* where the fluid is, the cells a step is assembled on with the quadrature of their cut
+  parts, is one type, :class:`femchute.cutcell.FluidRegion` (:meth:`Discretisation.assemble`);
 * points are (n, 2) arrays of (x, z) in m; velocities in m/s, kinematic pressures and
   stresses in m²/s² (divided by the density), viscosities in m²/s.
 """
@@ -26,6 +28,7 @@ from typing import Callable
 import numpy as np
 from skfem import Element, Mesh
 
+from ..cutcell import FluidRegion
 from ..registry import Registry
 from ..rheology import strain_rate_norm, viscosity_at
 from .system import StepSystem
@@ -133,11 +136,16 @@ class Discretisation(ABC):
         return self.hx[cells // self.nz], self.hz[cells % self.nz]
 
     # ------------------------------------------------------------------- assembly
-    @abstractmethod
-    def assemble(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
+    def assemble(self, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
                  friction_of=None, viscosity_field=None) -> StepSystem:
-        """The backward-Euler/Oseen step system on the grid cells ``active_cells``.
+        """The backward-Euler/Oseen step system on the fluid region ``region``.
 
+        region: a :class:`~femchute.cutcell.FluidRegion`, the grid cells of the step and the
+        quadrature of their cut parts (:meth:`FluidRegion.whole
+        <femchute.cutcell.FluidRegion.whole>` for whole cells); an integer array of whole
+        cells is accepted here, the public entry point, and converted by
+        :meth:`FluidRegion.of <femchute.cutcell.FluidRegion.of>` (anything else is a
+        TypeError); the pair's :meth:`assemble_region` sees only the FluidRegion.
         x_adv: full vector giving the (lagged) advecting velocity and ν_eff; x_old: full
         vector with uⁿ for the mass term; dt: step (s; ``inf`` drops the mass term, for a
         steady state); gravity: (g_x, g_z) (m/s²); viscosity_of(|D|) -> ν_eff (m²/s) from the
@@ -149,6 +157,15 @@ class Discretisation(ABC):
         shape), or None; viscosity_field(x, z) -> ν (m²/s), if given, replaces ν_eff
         (manufactured solutions).  Rows and columns of
         dofs that touch no active cell are empty; ``active`` lists the others."""
+        return self.assemble_region(FluidRegion.of(region), x_adv, x_old, dt, gravity,
+                                    viscosity_of, friction_of, viscosity_field)
+
+    @abstractmethod
+    def assemble_region(self, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
+                        friction_of=None, viscosity_field=None) -> StepSystem:
+        """What a pair implements for :meth:`assemble`: the step system on ``region``, always
+        a :class:`~femchute.cutcell.FluidRegion` (its ``cut`` None when every cell is
+        full); the other arguments as for :meth:`assemble`."""
 
     def cache_state(self) -> dict:
         """Assembly state that a checkpoint must keep for an identical resumed run (default:

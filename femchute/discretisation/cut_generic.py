@@ -6,7 +6,7 @@ A step on a :class:`~femchute.cutcell.FluidRegion` with cut cells is assembled a
 * the cut cells' fluid parts: the weak form of docs/theory-fem.md integrated with the sub-cell
   rule of :mod:`femchute.cutcell`, the velocity and pressure elements' reference bases
   (``gbasis``) evaluated at the rule's points; a pair whose grid cell is made of several mesh
-  elements splits the rule among them (:meth:`StructuredLattice._cut_groups`, the two
+  elements splits the rule among them (:meth:`StructuredLattice.cut_groups`, the two
   triangles of a P2–P1 cell);
 * the wet part {η > 0} of the cut cells' bed edges (bed pressure, normal viscous stress,
   friction and drag as on whole cells);
@@ -30,7 +30,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..rheology import strain_rate_norm, viscosity_at
-from .lattice import _sorted_union, friction_parts, has_bed_terms
+from ..cutcell import FluidRegion, require_region
+from .assembly import friction_parts, has_bed_terms, sorted_union
 from .system import StepSystem
 
 __all__ = ["assemble_cut", "basis_at", "ghost_penalty", "reference_points"]
@@ -55,13 +56,13 @@ def basis_at(disc, elems, xg):
     of mesh elements ``elems`` at global points ``xg`` (2, m, nq), in the local order of the
     pair's full bases (``element_dofs``)."""
     X = reference_points(disc, elems, xg)
-    mapping = disc._full_u.mapping
+    mapping = disc.velocity_basis.mapping
     ue, pe = disc.velocity_element, disc.pressure_element
-    fields = [ue.gbasis(mapping, X, k, tind=elems)[0] for k in range(disc._full_u.Nbfun)]
+    fields = [ue.gbasis(mapping, X, k, tind=elems)[0] for k in range(disc.velocity_basis.Nbfun)]
     Phi = np.stack([np.asarray(f) for f in fields]).transpose(2, 0, 1, 3)
     dPhi = np.stack([np.asarray(f.grad) for f in fields]).transpose(3, 0, 1, 2, 4)
     Psi = np.stack([np.asarray(pe.gbasis(mapping, X, k, tind=elems)[0])
-                    for k in range(disc._full_p.Nbfun)]).transpose(1, 0, 2)
+                    for k in range(disc.pressure_basis.Nbfun)]).transpose(1, 0, 2)
     return Phi, dPhi, Psi
 
 
@@ -87,8 +88,8 @@ def _group_terms(disc, group, x_adv, x_old, inv_dt, gravity, visc):
     (elems, cells, s, t, w) integrated over their fluid parts."""
     elems, cells, s, t, w = group
     nu = disc.n_velocity
-    ud = disc._full_u.element_dofs[:, elems]                          # (nl, m)
-    pd = disc._full_p.element_dofs[:, elems] + nu                     # (np, m)
+    ud = disc.velocity_basis.element_dofs[:, elems]                          # (nl, m)
+    pd = disc.pressure_basis.element_dofs[:, elems] + nu                     # (np, m)
     xg = _global_points(disc, cells, s, t)
     Phi, dPhi, Psi = basis_at(disc, elems, xg)
     xe = x_adv[ud].T
@@ -127,9 +128,9 @@ def _bed_terms(disc, cut, x_adv, x_old, visc, friction_of, n, zero):
     """(friction, normal) of the wet parts of the cut cells' bed edges: ∫ c (p + 2 ν ∂x u_x)
     v_x ds (+ ∫ k u_x v_x ds) with c, k from ``friction_of`` (friction) or c = 1 (normal)."""
     nu = disc.n_velocity
-    elems = disc._cut_bed_elements(cut.bed_cells)
-    ud = disc._full_u.element_dofs[:, elems]
-    pd = disc._full_p.element_dofs[:, elems] + nu
+    elems = disc.cut_bed_elements(cut.bed_cells)
+    ud = disc.velocity_basis.element_dofs[:, elems]
+    pd = disc.pressure_basis.element_dofs[:, elems] + nu
     xg = _global_points(disc, cut.bed_cells, cut.bed_s, np.zeros_like(cut.bed_s))
     Phi, dPhi, Psi = basis_at(disc, elems, xg)
     grad = np.einsum("ke,ekcdq->ecdq", x_adv[ud], dPhi)
@@ -209,7 +210,8 @@ def ghost_penalty(disc, cut_elems, active_elems, nu_of, inv_dt, n):
     nu_f = 0.5 * (np.where(np.isnan(nA), nB, nA) + np.where(np.isnan(nB), nA, nB))
     nu_f = np.nan_to_num(nu_f)
     gamma = disc.ghost_penalty
-    dofs = np.concatenate([disc._full_u.element_dofs[:, A], disc._full_u.element_dofs[:, B]])
+    udofs = disc.velocity_basis.element_dofs
+    dofs = np.concatenate([udofs[:, A], udofs[:, B]])
     G = 0.0
     for k, jA, jB in ((1, dA1, dB1), (2, dA2, dB2)):
         J = np.concatenate([jA, -jB], axis=1)                          # (nf, 2 nl, 2, nq)
@@ -244,15 +246,16 @@ def _pressure_ghost_penalty(disc, A, B, xq, normal, h, length, gw, nu_f, inv_dt,
         c = -gamma * h ** power / (nu_f + h ** 2 * inv_dt)
         G = G + np.einsum("f,faq,fbq,q->fab", c * length, J, J, gw, optimize=True)
     nu = disc.n_velocity
-    dofs = np.concatenate([disc._full_p.element_dofs[:, A], disc._full_p.element_dofs[:, B]]) + nu
+    pdofs = disc.pressure_basis.element_dofs
+    dofs = np.concatenate([pdofs[:, A], pdofs[:, B]]) + nu
     return sp.csr_matrix((np.ravel(G), (_rows(dofs, dofs), _cols(dofs, dofs))), shape=(n, n))
 
 
-def assemble_cut(disc, region, x_adv, x_old, dt, gravity, viscosity_of, friction_of=None,
-                 viscosity_field=None) -> StepSystem:
+def assemble_cut(disc, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
+                 friction_of=None, viscosity_field=None) -> StepSystem:
     """One step's system on a fluid region with cut cells (module docstring); arguments as
     for :meth:`StructuredLattice.assemble_generic`."""
-    cut = region.cut
+    cut = require_region(region, "assemble_cut").cut
     cells = np.asarray(region.cells, dtype=np.int64)
     full = cells[~np.isin(cells, cut.cells)]
     n = disc.n_dofs
@@ -260,14 +263,14 @@ def assemble_cut(disc, region, x_adv, x_old, dt, gravity, viscosity_of, friction
     inv_dt = 0.0 if not np.isfinite(dt) else 1.0 / dt
     visc = (viscosity_of, viscosity_field)
     if len(full):
-        whole = disc.assemble_generic(full, x_adv, x_old, dt, gravity, viscosity_of,
-                                      friction_of, viscosity_field)
+        whole = disc.assemble_generic(FluidRegion.whole(full), x_adv, x_old, dt, gravity,
+                                      viscosity_of, friction_of, viscosity_field)
         base, friction, normal, rhs = whole.base, whole.friction, whole.normal_force, whole.rhs
         active = [whole.active]
     else:
         base, friction, normal, rhs, active = zero, zero, zero, np.zeros(n), []
     groups = [_group_terms(disc, g, x_adv, x_old, inv_dt, gravity, visc)
-              for g in disc._cut_groups(cut)]
+              for g in disc.cut_groups(cut)]
     rows = np.concatenate([r for g in groups for r in g["rows"]])
     cols = np.concatenate([c for g in groups for c in g["cols"]])
     vals = np.concatenate([v for g in groups for v in g["vals"]])
@@ -282,11 +285,11 @@ def assemble_cut(disc, region, x_adv, x_old, dt, gravity, viscosity_of, friction
         nu_of[g["elems"][wet]] = g["nu_mean"][wet]
         cell_area = (np.prod(disc.cell_sizes(g["cells"]), axis=0) if disc.graded
                      else disc.dx * disc.dz)
-        kept = g["area"] >= floor * cell_area / disc._elements_per_cell
+        kept = g["area"] >= floor * cell_area / disc.elements_per_cell
         active += [g["ud"], g["pd"][:, kept]]
     cut_elems = np.concatenate([g["elems"] for g in groups])
-    base = base + ghost_penalty(disc, cut_elems, disc._mesh_elements(cells), nu_of, inv_dt, n)
+    base = base + ghost_penalty(disc, cut_elems, disc.mesh_elements(cells), nu_of, inv_dt, n)
     if len(cut.bed_cells):
         fc, nc = _bed_terms(disc, cut, x_adv, x_old, visc, friction_of, n, zero)
         friction, normal = friction + fc, normal + nc
-    return StepSystem(base, friction, normal, rhs, _sorted_union(n, *active))
+    return StepSystem(base, friction, normal, rhs, sorted_union(n, *active))

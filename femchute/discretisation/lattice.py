@@ -20,35 +20,14 @@ import scipy.sparse as sp
 from skfem import Basis, BilinearForm, ElementQuad2, ElementVector, FacetBasis, MeshQuad, asm
 
 from .. import forms
+from ..cutcell import CutQuadrature, FluidRegion, require_region
 from ..rheology import strain_rate_norm, viscosity_at
+from .assembly import friction_parts, has_bed_terms
 from .base import Discretisation
+from .cut_generic import assemble_cut
 from .system import StepSystem
 
-__all__ = ["StructuredLattice", "Q2Lattice"]
-
-
-def _sorted_union(n, *index_arrays) -> np.ndarray:
-    """Sorted distinct values of integer arrays with values in [0, n) (a mask, no sort)."""
-    mask = np.zeros(n, dtype=bool)
-    for a in index_arrays:
-        mask[np.ravel(a)] = True
-    return np.flatnonzero(mask)
-
-
-def friction_parts(value):
-    """(c_F, k_D) from what a bed law's friction callable returns at the bed quadrature
-    points: c_F alone (the Coulomb factor, dimensionless) or the pair (c_F, k_D) with k_D
-    (m/s) the coefficient of the linear drag term ∫_bed k_D u_x v_x ds (the lagged Voellmy
-    drag g |u_b| u_b/ξ, docs/theory-bed.md); k_D is None when not given."""
-    if isinstance(value, tuple):
-        c, k = value
-        return np.asarray(c, dtype=float), None if k is None else np.asarray(k, dtype=float)
-    return np.asarray(value, dtype=float), None
-
-
-def has_bed_terms(c, k) -> bool:
-    """Whether a friction factor c_F or a drag coefficient k_D (or None) is non-zero."""
-    return bool(np.any(c != 0.0) or (k is not None and np.any(k != 0.0)))
+__all__ = ["StructuredLattice", "Q2Lattice", "lagrange2", "lagrange2_d"]
 
 
 @BilinearForm
@@ -60,18 +39,27 @@ def bed_drag(u, v, w):
 class StructuredLattice(Discretisation):
     """Base of the pairs whose velocity nodes lie on the Q2 node lattice of the grid.
 
-    A subclass gives the mesh and the elements (:meth:`_make_mesh`, :meth:`_make_elements`)
-    and evaluates its fields at points (``velocity_at``, ``gradient_at``, ``pressure_at``).
-    Hooks with defaults: :meth:`_mesh_elements` maps grid cells to elements of ``mesh``
-    (identity for quad meshes), :meth:`_overlay_grid` gives the quad grid of the output,
-    :meth:`_setup_pressure` builds the pressure node lattice ``_q1`` of a vertex-based
-    (continuous) pressure.  ``assemble`` is scikit-fem's generic assembly
+    A subclass gives the mesh and the elements (:meth:`make_mesh`, :meth:`make_elements`)
+    and evaluates its fields at points (``velocity_at``, ``gradient_at``, ``pressure_at``,
+    usually through :meth:`locate`).  Hooks with defaults: :meth:`mesh_elements` maps grid
+    cells to elements of ``mesh`` (identity for quad meshes), :meth:`overlay_grid` gives the
+    quad grid of the output, :meth:`setup_pressure` builds the pressure node lattice
+    ``pressure_nodes`` of a vertex-based (continuous) pressure, :meth:`periodic_map` the
+    x-periodic identification.  :meth:`assemble_region` is scikit-fem's generic assembly
     (:meth:`assemble_generic`); a pair may override it with a faster one.  Not registered.
 
-    Lattices: ``_q2[I, J]`` is the scalar velocity node at (I dx/2, J dz/2) (its dofs are
-    2 k and 2 k + 1); ``_q1[I, J]`` the pressure node at (I dx, J dz) (pressure dof
-    n_velocity + k); on a graded grid the grid lines and their midpoints take the place of
-    I dx/2, J dz/2.
+    Lattices: ``velocity_nodes[I, J]`` is the scalar velocity node at (I dx/2, J dz/2) (its
+    dofs are 2 k and 2 k + 1); ``pressure_nodes[I, J]`` the pressure node at (I dx, J dz)
+    (pressure dof n_velocity + k); on a graded grid the grid lines and their midpoints take
+    the place of I dx/2, J dz/2.
+
+    The cut-cell interface, what :mod:`~femchute.discretisation.cut_generic` uses of a pair
+    (and nothing else of it besides the members of :class:`Discretisation`):
+    ``velocity_basis``, ``pressure_basis`` (the scikit-fem bases on the whole mesh, for
+    ``element_dofs``, ``Nbfun`` and the mapping), :meth:`mesh_elements`, :meth:`cut_groups`,
+    :meth:`cut_bed_elements`, ``elements_per_cell``, ``ghost_penalty``,
+    ``pressure_ghost_penalty`` and ``pressure_continuous``
+    (docs/theory-surface.md, "Cut cells").
     """
 
     intorder = 4
@@ -80,9 +68,9 @@ class StructuredLattice(Discretisation):
                  periodic_x: bool = False, xs=None, zs=None):
         super().__init__(length, height, nx, nz, periodic_x, xs, zs)
         xs, zs = self.x_lines, self.z_lines
-        self.mesh = self._make_mesh(xs, zs)
-        self._grid = self._overlay_grid(xs, zs)             # the overlay/output grid
-        self.velocity_element, self.pressure_element = self._make_elements()
+        self.mesh = self.make_mesh(xs, zs)
+        self._grid = self.overlay_grid(xs, zs)             # the overlay/output grid
+        self.velocity_element, self.pressure_element = self.make_elements()
         self._full_u = Basis(self.mesh, self.velocity_element, intorder=self.intorder)
         self._full_p = self._full_u.with_element(self.pressure_element)
         self.n_velocity = self._full_u.N
@@ -100,43 +88,46 @@ class StructuredLattice(Discretisation):
         else:
             I = np.rint(loc[0] / (0.5 * self.dx)).astype(int)
             J = np.rint(loc[1] / (0.5 * self.dz)).astype(int)
-        self._q2 = np.full((2 * nx + 1, 2 * nz + 1), -1, dtype=np.int64)
-        self._q2[I, J] = np.arange(loc.shape[1])
-        assert (self._q2 >= 0).all() and loc.shape[1] == self._q2.size
+        self.velocity_nodes = np.full((2 * nx + 1, 2 * nz + 1), -1, dtype=np.int64)
+        self.velocity_nodes[I, J] = np.arange(loc.shape[1])
+        assert (self.velocity_nodes >= 0).all() and loc.shape[1] == self.velocity_nodes.size
         self._velocity_locs = self._full_u.doflocs
         self._pressure_locs = self._full_p.doflocs
-        self._setup_pressure()
+        self.setup_pressure()
 
         self.bed_facets = self.mesh.facets_satisfying(lambda x: np.isclose(x[1], 0.0))
-        self._rep = self._periodic_map() if periodic_x else None
+        self._rep = self.periodic_map() if periodic_x else None
         self._cache: dict = {}
 
     # hooks ---------------------------------------------------------------------------
     @abstractmethod
-    def _make_mesh(self, xs, zs):
+    def make_mesh(self, xs, zs):
         """The scikit-fem mesh on the grid lines xs (nx + 1,), zs (nz + 1,) (m)."""
 
     @abstractmethod
-    def _make_elements(self):
+    def make_elements(self):
         """(velocity element, pressure element) on ``mesh``."""
 
-    def _overlay_grid(self, xs, zs) -> MeshQuad:
+    def overlay_grid(self, xs, zs) -> MeshQuad:
         """The nx × nz quad grid of the output (``MeshQuad.init_tensor`` ordering)."""
         return MeshQuad.init_tensor(xs, zs)
 
-    def _setup_pressure(self):
-        """Pressure node lattice ``_q1`` for vertex-based (continuous) pressures."""
+    def setup_pressure(self):
+        """Build the (nx + 1) × (nz + 1) lattice ``pressure_nodes`` of the pressure nodes of
+        a vertex-based (continuous) pressure: ``pressure_nodes[I, J]`` is the pressure node
+        (its dof is n_velocity + that) at the grid vertex (x_I, z_J).  A pair with another
+        pressure (cell-interior dofs) overrides it."""
         ploc = self._pressure_locs
         if self.graded:
             Ip, Jp = _nearest(self.x_lines, ploc[0]), _nearest(self.z_lines, ploc[1])
         else:
             Ip = np.rint(ploc[0] / self.dx).astype(int)
             Jp = np.rint(ploc[1] / self.dz).astype(int)
-        self._q1 = np.full((self.nx + 1, self.nz + 1), -1, dtype=np.int64)
-        self._q1[Ip, Jp] = np.arange(ploc.shape[1])
-        assert (self._q1 >= 0).all()
+        self.pressure_nodes = np.full((self.nx + 1, self.nz + 1), -1, dtype=np.int64)
+        self.pressure_nodes[Ip, Jp] = np.arange(ploc.shape[1])
+        assert (self.pressure_nodes >= 0).all()
 
-    def _mesh_elements(self, cells) -> np.ndarray:
+    def mesh_elements(self, cells) -> np.ndarray:
         """Elements of ``mesh`` that make up the grid cells ``cells`` (sorted)."""
         return np.asarray(cells, dtype=np.int64)
 
@@ -146,9 +137,11 @@ class StructuredLattice(Discretisation):
         """For x-periodic grids: dof -> the dof it is identified with (x = L -> x = 0)."""
         return self._rep
 
-    def _periodic_map(self):
+    def periodic_map(self) -> np.ndarray:
+        """(n_dofs,) dof -> the dof it is identified with on an x-periodic grid: the
+        velocity and pressure nodes at x = L -> those at x = 0 (itself elsewhere)."""
         rep = np.arange(self.n_dofs)
-        q2, q1 = self._q2, self._q1
+        q2, q1 = self.velocity_nodes, self.pressure_nodes
         for comp in (0, 1):
             rep[2 * q2[-1, :] + comp] = 2 * q2[0, :] + comp
         rep[self.n_velocity + q1[-1, :]] = self.n_velocity + q1[0, :]
@@ -169,15 +162,19 @@ class StructuredLattice(Discretisation):
 
     def velocity_dofs_of_cells(self, cells) -> np.ndarray:
         """Sorted velocity dofs that touch the given grid cells."""
-        return np.unique(self._full_u.element_dofs[:, self._mesh_elements(cells)])
+        return np.unique(self._full_u.element_dofs[:, self.mesh_elements(cells)])
 
     def cells_containing(self, points: np.ndarray) -> np.ndarray:
         """Cell index e = i nz + j of each point (MeshQuad.init_tensor ordering)."""
-        i, j, _, _ = self._locate(points)
+        i, j, _, _ = self.locate(points)
         return i * self.nz + j
 
-    def _locate(self, points):
-        """Cell (i, j) of each point (clamped to the grid) and local coordinates s, t."""
+    def locate(self, points):
+        """(i, j, s, t): the grid cell (column i, row j) of each point (n, 2) (m), clamped
+        to the grid, and the point's local coordinates s, t in the cell ([0, 1] inside:
+        (x − x_i)/Δx_i, (z − z_j)/Δz_j), arrays (n,), by arithmetic on the grid lines (never
+        ``basis.probes``); what ``velocity_at``, ``gradient_at`` and ``pressure_at`` evaluate
+        the element polynomials with."""
         pts = np.asarray(points, dtype=float)
         if self.graded:         # a search per axis (points outside: the end cells, extended)
             i = np.clip(np.searchsorted(self.x_lines, pts[:, 0], side="right") - 1,
@@ -195,7 +192,7 @@ class StructuredLattice(Discretisation):
     def _bases(self, active_cells: np.ndarray):
         """Subset bases, mass and divergence matrices of the active cells (cached by cell
         set, at most 9 sets)."""
-        active_cells = self._mesh_elements(active_cells)
+        active_cells = self.mesh_elements(active_cells)
         keyb = active_cells.tobytes()
         hit = self._cache.get(keyb)
         if hit is not None:
@@ -242,23 +239,27 @@ class StructuredLattice(Discretisation):
     #: whether the pressure is continuous (its face jump is zero, so only the jump of its
     #: normal derivative is penalised)
     pressure_continuous = True
-    #: mesh elements per grid cell
-    _elements_per_cell = 1
+    #: mesh elements per grid cell (a cut cell's pressure floor is split among them)
+    elements_per_cell = 1
 
-    def _cut_groups(self, cut):
+    def cut_groups(self, cut: CutQuadrature) -> list[tuple]:
         """The cut cells' fluid-part rule per mesh element: a list of (mesh elements (m,),
-        grid cells (m,), s, t, w (m, nq)) (one group on a quad mesh, where element = cell)."""
+        grid cells (m,), s, t, w (m, nq)), s, t the local cell coordinates in [0, 1] and w
+        the weights (m²) of the rule of :mod:`femchute.cutcell`.  One group on a quad mesh,
+        where element = cell; a pair whose cell is made of several mesh elements splits the
+        rule among them (the two triangles of a P2–P1 cell)."""
         return [(cut.cells, cut.cells, cut.s, cut.t, cut.w)]
 
-    def _cut_bed_elements(self, cells) -> np.ndarray:
-        """The mesh element holding the bed edge of each grid cell ``cells`` (on row 0)."""
+    def cut_bed_elements(self, cells) -> np.ndarray:
+        """The mesh element holding the bed edge of each grid cell ``cells`` (on row 0):
+        the cell itself on a quad mesh."""
         return np.asarray(cells, dtype=np.int64)
 
-    def assemble(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
-                 friction_of=None, viscosity_field=None) -> StepSystem:
-        """One step's system by scikit-fem's generic assembly on subset bases of the active
-        cells, cut cells included (arguments as for :meth:`assemble_generic`)."""
-        return self.assemble_generic(active_cells, x_adv, x_old, dt, gravity, viscosity_of,
+    def assemble_region(self, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
+                        friction_of=None, viscosity_field=None) -> StepSystem:
+        """One step's system by scikit-fem's generic assembly on subset bases of the cells of
+        ``region``, cut cells included (:meth:`assemble_generic`)."""
+        return self.assemble_generic(region, x_adv, x_old, dt, gravity, viscosity_of,
                                      friction_of, viscosity_field)
 
     def _viscosity_at_quadrature(self, basis, pbasis, x_adv, viscosity_of, viscosity_field):
@@ -273,25 +274,27 @@ class StructuredLattice(Discretisation):
         return viscosity_at(viscosity_of, strain_rate_norm(g[0][0], g[0][1], g[1][0], g[1][1]),
                             lambda: np.array(pbasis.interpolate(x_adv[nu:])))
 
-    def assemble_generic(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
+    def assemble_generic(self, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
                          friction_of=None, viscosity_field=None) -> StepSystem:
         """Assemble one step with scikit-fem's generic ``asm`` and the forms of
         :mod:`femchute.forms`: the reference that a structured fast assembly is tested
         against.
 
-        x_adv: full vector supplying the advecting velocity, |D| and the pressure of ν_eff
-        (lagged or the Picard iterate); x_old: full vector with uⁿ (for the mass term);
-        gravity: (g_x, g_z) (m/s²); viscosity_of(|D|) or viscosity_of(|D|, p) -> ν_eff
-        (m²/s), called by :func:`femchute.rheology.viscosity_at` with the velocity gradient
-        and the pressure of x_adv at the same quadrature points; friction_of(x_q, u_b) -> c_F,
-        or (c_F, k_D) with a drag coefficient k_D (m/s, :func:`friction_parts`), at the bed
-        quadrature points (x_q, u_b arrays of shape (nfacets, nqp)), or None.
+        region: a :class:`~femchute.cutcell.FluidRegion` (its cut cells are assembled by
+        :func:`~femchute.discretisation.cut_generic.assemble_cut`); x_adv: full vector
+        supplying the advecting velocity, |D| and the pressure of ν_eff (lagged or the Picard
+        iterate); x_old: full vector with uⁿ (for the mass term); gravity: (g_x, g_z)
+        (m/s²); viscosity_of(|D|) or viscosity_of(|D|, p) -> ν_eff (m²/s), called by
+        :func:`femchute.rheology.viscosity_at` with the velocity gradient and the pressure of
+        x_adv at the same quadrature points; friction_of(x_q, u_b) -> c_F, or (c_F, k_D)
+        with a drag coefficient k_D (m/s,
+        :func:`~femchute.discretisation.assembly.friction_parts`), at the bed quadrature
+        points (x_q, u_b arrays of shape (nfacets, nqp)), or None.
         """
-        if getattr(active_cells, "cut", None) is not None:
-            from .cut_generic import assemble_cut
-            return assemble_cut(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
+        if require_region(region, "assemble_generic").cut is not None:
+            return assemble_cut(self, region, x_adv, x_old, dt, gravity, viscosity_of,
                                 friction_of, viscosity_field)
-        active_cells = np.asarray(getattr(active_cells, "cells", active_cells), dtype=np.int64)
+        active_cells = np.asarray(region.cells, dtype=np.int64)
         e = self._bases(active_cells)
         ub, fbu, fbp = e["ub"], e["fbu"], e["fbp"]
         nu, npr = self.n_velocity, self.n_pressure
@@ -342,8 +345,8 @@ class StructuredLattice(Discretisation):
         x = x.copy()
         kv = np.zeros(self.n_velocity // 2, dtype=bool)
         kv[known_velocity_dofs[known_velocity_dofs % 2 == 0] // 2] = True
-        K = kv[self._q2]
-        U = [x[2 * self._q2 + c] for c in (0, 1)]
+        K = kv[self.velocity_nodes]
+        U = [x[2 * self.velocity_nodes + c] for c in (0, 1)]
         for _ in range(sweeps):
             if K.all():
                 break
@@ -364,10 +367,10 @@ class StructuredLattice(Discretisation):
                 U[c][new] = sums[c][new] / cnt[new]
             K = K | new
         for c in (0, 1):
-            x[2 * self._q2 + c] = U[c]
+            x[2 * self.velocity_nodes + c] = U[c]
         known = np.zeros(self.n_velocity, dtype=bool)
-        known[2 * self._q2[K]] = True
-        known[2 * self._q2[K] + 1] = True
+        known[2 * self.velocity_nodes[K]] = True
+        known[2 * self.velocity_nodes[K] + 1] = True
         return x, known
 
     # ------------------------------------------------------------------ output grid
@@ -443,12 +446,13 @@ def _nearest(sorted_values, x):
     return np.where(left, k - 1, k).astype(np.int64)
 
 
-# 1-D quadratic Lagrange basis on [0, 1] with nodes 0, 1/2, 1, and its derivative
-def _lagrange2(s):
+def lagrange2(s):
+    """(3, ...) the 1-D quadratic Lagrange basis on [0, 1] with nodes 0, 1/2, 1 at s."""
     return np.stack([2.0 * (s - 0.5) * (s - 1.0), -4.0 * s * (s - 1.0), 2.0 * s * (s - 0.5)])
 
 
-def _lagrange2_d(s):
+def lagrange2_d(s):
+    """(3, ...) the derivatives d/ds of :func:`lagrange2` at s."""
     return np.stack([4.0 * s - 3.0, -8.0 * s + 4.0, 4.0 * s - 1.0])
 
 
@@ -458,32 +462,37 @@ class Q2Lattice(StructuredLattice):
 
     The velocity and its gradient are evaluated at points as tensor products of 1-D Lagrange
     polynomials on the node lattice; a subclass gives the pressure element
-    (:meth:`_pressure_element`) and ``pressure_at``.  Not registered."""
+    (:meth:`make_pressure_element`) and ``pressure_at``.  Not registered."""
 
-    def _make_mesh(self, xs, zs):
+    def make_mesh(self, xs, zs):
+        """The grid's ``MeshQuad``."""
         return MeshQuad.init_tensor(xs, zs)
 
-    def _overlay_grid(self, xs, zs) -> MeshQuad:
+    def overlay_grid(self, xs, zs) -> MeshQuad:
+        """The mesh itself (the output grid is the quad mesh)."""
         return self.mesh
 
-    def _make_elements(self):
-        return ElementVector(ElementQuad2()), self._pressure_element()
+    def make_elements(self):
+        """(``ElementVector(ElementQuad2())``, :meth:`make_pressure_element`)."""
+        return ElementVector(ElementQuad2()), self.make_pressure_element()
 
     @abstractmethod
-    def _pressure_element(self):
-        """The pressure element on the quad mesh."""
+    def make_pressure_element(self):
+        """The pressure element on the quad mesh (a scikit-fem ``Element``, e.g.
+        ``ElementQuad1()`` for Taylor–Hood Q2–Q1); the only element a Q2-velocity pair
+        chooses."""
 
     def _q2_values(self, x, comp, i, j):
         """(3, 3, n) nodal values of velocity component ``comp`` in cells (i, j)."""
         Ia = 2 * i[None, None, :] + np.arange(3)[:, None, None]
         Jb = 2 * j[None, None, :] + np.arange(3)[None, :, None]
-        return x[2 * self._q2[Ia, Jb] + comp]
+        return x[2 * self.velocity_nodes[Ia, Jb] + comp]
 
     def velocity_at(self, x, points) -> np.ndarray:
         """(n, 2) velocity (u, w) (m/s) at points (n, 2); points outside are clamped to the
         nearest cell (the polynomial of that cell is evaluated)."""
-        i, j, s, t = self._locate(points)
-        ls, lt = _lagrange2(s), _lagrange2(t)
+        i, j, s, t = self.locate(points)
+        ls, lt = lagrange2(s), lagrange2(t)
         out = np.empty((len(i), 2))
         for comp in (0, 1):
             vals = self._q2_values(x, comp, i, j)
@@ -492,12 +501,12 @@ class Q2Lattice(StructuredLattice):
 
     def gradient_at(self, x, points) -> np.ndarray:
         """(n, 2, 2) velocity gradient, [:, a, b] = ∂u_a/∂x_b (1/s), x_b in (x, z)."""
-        i, j, s, t = self._locate(points)
-        ls, lt = _lagrange2(s), _lagrange2(t)
+        i, j, s, t = self.locate(points)
+        ls, lt = lagrange2(s), lagrange2(t)
         if self.graded:
-            ds, dt_ = _lagrange2_d(s) / self.hx[i], _lagrange2_d(t) / self.hz[j]
+            ds, dt_ = lagrange2_d(s) / self.hx[i], lagrange2_d(t) / self.hz[j]
         else:
-            ds, dt_ = _lagrange2_d(s) / self.dx, _lagrange2_d(t) / self.dz
+            ds, dt_ = lagrange2_d(s) / self.dx, lagrange2_d(t) / self.dz
         out = np.empty((len(i), 2, 2))
         for comp in (0, 1):
             vals = self._q2_values(x, comp, i, j)

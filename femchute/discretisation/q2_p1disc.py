@@ -27,7 +27,7 @@ class Q2P1Disc(Q2Lattice):
     pressure_continuous = False
     intorder = 4
 
-    def _make_mesh(self, xs, zs):
+    def make_mesh(self, xs, zs):
         mesh = MeshQuad.init_tensor(xs, zs)
         # ElementQuadP1Disc's X0 runs along +z and X1 along +x (MeshQuad.init_tensor's
         # clockwise vertex order): checked here because pressure_at relies on it
@@ -37,22 +37,22 @@ class Q2P1Disc(Q2Lattice):
         assert np.allclose(d3[1], 0) and (d3[0] > 0).all()
         return mesh
 
-    def _pressure_element(self):
+    def make_pressure_element(self):
         return ElementQuadP1Disc()
 
-    def _setup_pressure(self):
-        self._pdofs = self._full_p.element_dofs            # (3, ncells): 1, t − ½, s − ½
+    def setup_pressure(self):
+        self._pdofs = self.pressure_basis.element_dofs            # (3, ncells): 1, t − ½, s − ½
 
-    def _periodic_map(self):
+    def periodic_map(self):
         rep = np.arange(self.n_dofs)                        # pressure: no shared dofs
         for comp in (0, 1):
-            rep[2 * self._q2[-1, :] + comp] = 2 * self._q2[0, :] + comp
+            rep[2 * self.velocity_nodes[-1, :] + comp] = 2 * self.velocity_nodes[0, :] + comp
         return rep
 
     def pressure_at(self, x, points) -> np.ndarray:
         """(n,) pressure, linear in each cell (the value of the cell the point is in; points
         on a cell edge take the cell above/right, except at x = L, z = H)."""
-        i, j, s, t = self._locate(points)
+        i, j, s, t = self.locate(points)
         c = x[self.n_velocity + self._pdofs[:, i * self.nz + j]]
         return c[0] + c[1] * (t - 0.5) + c[2] * (s - 0.5)
 

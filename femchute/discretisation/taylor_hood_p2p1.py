@@ -50,7 +50,7 @@ class TaylorHoodP2P1(StructuredLattice):
     expected_rates = {"velocity_L2": 3.0, "velocity_H1": 2.0, "pressure_L2": 2.0}
     intorder = 4
 
-    def _make_mesh(self, xs, zs):
+    def make_mesh(self, xs, zs):
         mesh = MeshTri.init_tensor(xs, zs)
         nt = (len(xs) - 1) * (len(zs) - 1)
         # check the layout assumed by the point locator: element e is the upper-left
@@ -63,16 +63,16 @@ class TaylorHoodP2P1(StructuredLattice):
         assert np.allclose(c[0, nt:], xs[i] + 2 * dx / 3) and np.allclose(c[1, nt:], zs[j] + dz / 3)
         return mesh
 
-    def _make_elements(self):
+    def make_elements(self):
         return ElementVector(ElementTriP2()), ElementTriP1()
 
-    _elements_per_cell = 2
+    elements_per_cell = 2
 
-    def _mesh_elements(self, cells):
+    def mesh_elements(self, cells):
         cells = np.asarray(cells, dtype=np.int64)
         return np.sort(np.concatenate([cells, cells + self.ncells]))
 
-    def _cut_groups(self, cut):
+    def cut_groups(self, cut):
         """The cut cells' rule split along the diagonal (:func:`femchute.cutcell.triangle_rules`):
         the lower-right triangles (elements e + nx nz), then the upper-left (elements e)."""
         lower, upper = triangle_rules(cut.tau, self.dx, self.dz)
@@ -80,13 +80,13 @@ class TaylorHoodP2P1(StructuredLattice):
             lower, upper = [(s, t, w * cut.scale[:, None]) for s, t, w in (lower, upper)]
         return [(cut.cells + self.ncells, cut.cells, *lower), (cut.cells, cut.cells, *upper)]
 
-    def _cut_bed_elements(self, cells):
+    def cut_bed_elements(self, cells):
         """The bed edge of a cell belongs to its lower-right triangle."""
         return np.asarray(cells, dtype=np.int64) + self.ncells
 
     def _triangle(self, points):
         """Cell (i, j), barycentric λ (n, 3), dλ/d(s, t) (n, 3, 2), node offsets (n, 6, 2)."""
-        i, j, s, t = self._locate(points)
+        i, j, s, t = self.locate(points)
         up = t > s
         lam = np.where(up[:, None], np.column_stack([1 - t, t - s, s]),
                        np.column_stack([1 - s, s - t, t]))
@@ -95,7 +95,8 @@ class TaylorHoodP2P1(StructuredLattice):
         return i, j, lam, dlam, off
 
     def _nodal(self, x, comp, i, j, off):
-        return x[2 * self._q2[2 * i[:, None] + off[..., 0], 2 * j[:, None] + off[..., 1]] + comp]
+        nodes = self.velocity_nodes[2 * i[:, None] + off[..., 0], 2 * j[:, None] + off[..., 1]]
+        return x[2 * nodes + comp]
 
     @staticmethod
     def _p2_basis(lam):
@@ -125,5 +126,5 @@ class TaylorHoodP2P1(StructuredLattice):
         """(n,) pressure, linear on each triangle."""
         i, j, lam, _, off = self._triangle(points)
         v = off[:, :3] // 2
-        p = x[self.n_velocity:][self._q1[i[:, None] + v[..., 0], j[:, None] + v[..., 1]]]
+        p = x[self.n_velocity:][self.pressure_nodes[i[:, None] + v[..., 0], j[:, None] + v[..., 1]]]
         return np.sum(lam * p, axis=1)

@@ -16,10 +16,11 @@ import numpy as np
 import scipy.sparse as sp
 from skfem import ElementQuad1, FacetBasis
 
+from ..cutcell import FluidRegion, require_region
 from ..rheology import strain_rate_norm, viscosity_at
+from .assembly import friction_parts, has_bed_terms, sorted_union
 from .base import register
-from .lattice import (Q2Lattice, _lagrange2, _lagrange2_d, _sorted_union, friction_parts,
-                      has_bed_terms)
+from .lattice import Q2Lattice, lagrange2, lagrange2_d
 from .system import StepSystem
 
 __all__ = ["TaylorHoodQ2Q1"]
@@ -45,20 +46,22 @@ class TaylorHoodQ2Q1(Q2Lattice):
                  periodic_x: bool = False, xs=None, zs=None):
         super().__init__(length, height, nx, nz, periodic_x, xs, zs)
         self._gather_cache: dict = {}
+        self._ref: dict | None = None           # shared element matrices (_reference)
+        self._offsets: tuple | None = None      # local dof offsets (_local_offsets)
 
-    def _pressure_element(self):
+    def make_pressure_element(self):
         return ElementQuad1()
 
     def velocity_dofs_of_cells(self, cells) -> np.ndarray:
         """Sorted velocity dofs that touch the given cells."""
-        return _sorted_union(self.n_velocity,
-                             self._full_u.element_dofs[:, np.asarray(cells, dtype=np.int64)])
+        return sorted_union(self.n_velocity,
+                             self.velocity_basis.element_dofs[:, np.asarray(cells, dtype=np.int64)])
 
     def pressure_at(self, x, points) -> np.ndarray:
         """(n,) kinematic pressure (m²/s²) at points, bilinear in each cell."""
-        i, j, s, t = self._locate(points)
+        i, j, s, t = self.locate(points)
         p = x[self.n_velocity:]
-        q1 = self._q1
+        q1 = self.pressure_nodes
         return ((1 - s) * (1 - t) * p[q1[i, j]] + s * (1 - t) * p[q1[i + 1, j]]
                 + (1 - s) * t * p[q1[i, j + 1]] + s * t * p[q1[i + 1, j + 1]])
 
@@ -71,9 +74,9 @@ class TaylorHoodQ2Q1(Q2Lattice):
         w[q] (3 × 3 Gauss); the same on the bed edge of cell 0.  A cell's matrices are then
         contractions with per-quadrature-point coefficients (ν_eff, advecting velocity);
         Ψ also gives the pressure of ν_eff(|D|, p) at the points."""
-        if hasattr(self, "_ref"):
+        if self._ref is not None:
             return self._ref
-        ub, pb = self._full_u, self._full_p
+        ub, pb = self.velocity_basis, self.pressure_basis
         Phi = np.array([np.array(b[0])[:, 0, :] for b in ub.basis])            # (18, 2, 9)
         dPhi = np.array([np.array(b[0].grad)[:, :, 0, :] for b in ub.basis])   # (18, 2, 2, 9)
         Psi = np.array([np.array(b[0])[0, :] for b in pb.basis])               # (4, 9)
@@ -134,7 +137,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
     def cache_state(self) -> dict:
         """The assembly's cached scatter map (part of a checkpoint: the cached and the
         uncached sums differ in round-off, so a resumed run must continue with the cache)."""
-        return dict(getattr(self, "_gather_cache", {}))
+        return dict(self._gather_cache)
 
     def load_cache_state(self, state: dict) -> None:
         """Restore a :meth:`cache_state`."""
@@ -163,20 +166,20 @@ class TaylorHoodQ2Q1(Q2Lattice):
         rows, cols = rows_cols()
         return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
 
-    def assemble(self, active_cells, x_adv, x_old, dt, gravity, viscosity_of,
-                 friction_of=None, viscosity_field=None) -> StepSystem:
-        """Assemble one backward-Euler/Oseen step on the cells ``active_cells``.
+    def assemble_region(self, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
+                        friction_of=None, viscosity_field=None) -> StepSystem:
+        """Assemble one backward-Euler/Oseen step on the fluid region ``region``.
 
         Same system as :meth:`assemble_generic` (tested to round-off) from the shared element
         matrices of :meth:`_reference`: K_e = Σ_q ν_eq K_q + Σ_{q,d} a_{d,eq} C_{dq} + M/Δt,
         gathered into one sparse matrix.  Arguments as for :meth:`assemble_generic`.
         """
         if viscosity_field is not None:
-            return self.assemble_generic(active_cells, x_adv, x_old, dt, gravity,
+            return self.assemble_generic(region, x_adv, x_old, dt, gravity,
                                          viscosity_of, friction_of, viscosity_field)
         r = self._reference()
-        cut = getattr(active_cells, "cut", None)
-        cells = np.asarray(getattr(active_cells, "cells", active_cells), dtype=np.int64)
+        cut = require_region(region, "TaylorHoodQ2Q1.assemble_region").cut
+        cells = np.asarray(region.cells, dtype=np.int64)
         nu, npr = self.n_velocity, self.n_pressure
         n = nu + npr
         ud = r["udofs"][:, cells]                                  # (18, ne)
@@ -209,20 +212,19 @@ class TaylorHoodQ2Q1(Q2Lattice):
                else self._cut_rhs(r, ud, x_old, gravity, inv_dt, n, *cut_terms, cells=cells))
         active = self._gather_cache.get("active")
         if active is None:
-            active = _sorted_union(n, ud, pd)
+            active = sorted_union(n, ud, pd)
             self._gather_cache["active"] = active
         zero = sp.csr_matrix((n, n))
         bed_cells = cells[cells % self.nz == 0]
         if len(bed_cells) == 0:
-            return _Q2Q1StepSystem(base, zero, zero, rhs, active, lambda friction_of: zero)
+            return StepSystem(base, zero, zero, rhs, active, lambda friction_of: zero)
         if (cut is not None and len(cut.bed_cells)) or self.graded:
             friction_for, normal = self._cut_bed_terms(r, bed_cells, cut, x_adv, x_old,
                                                        viscosity_of, n, zero)
         else:
             friction_for, normal = self._bed_terms(r, bed_cells, x_adv, x_old, viscosity_of,
                                                    n, zero)
-        return _Q2Q1StepSystem(base, friction_for(friction_of), normal, rhs, active,
-                               friction_for)
+        return StepSystem(base, friction_for(friction_of), normal, rhs, active, friction_for)
 
     def _cut_bed_terms(self, r, bed_cells, cut, x_adv, x_old, viscosity_of, n, zero):
         """:meth:`_bed_terms` with the bed edges of cut cells integrated over their wet part
@@ -380,15 +382,17 @@ class TaylorHoodQ2Q1(Q2Lattice):
         """Lattice offsets of the local dofs, the same in every cell: (a, b, comp) of the 18
         velocity dofs (Q2 node (2i + a, 2j + b), component comp) and (a, b) of the 4 pressure
         dofs (Q1 node (i + a, j + b)), in scikit-fem's local order."""
-        if hasattr(self, "_offsets"):
+        if self._offsets is not None:
             return self._offsets
         r = self._reference()
-        inv2 = np.empty((self._q2.size, 2), dtype=np.int64)
-        inv2[self._q2.ravel()] = np.argwhere(np.ones(self._q2.shape, dtype=bool))
+        inv2 = np.empty((self.velocity_nodes.size, 2), dtype=np.int64)
+        inv2[self.velocity_nodes.ravel()] = np.argwhere(np.ones(self.velocity_nodes.shape,
+                                                                dtype=bool))
         ud0 = r["udofs"][:, 0]
         a, b = inv2[ud0 // 2].T                                   # cell 0: i = j = 0
-        inv1 = np.empty((self._q1.size, 2), dtype=np.int64)
-        inv1[self._q1.ravel()] = np.argwhere(np.ones(self._q1.shape, dtype=bool))
+        inv1 = np.empty((self.pressure_nodes.size, 2), dtype=np.int64)
+        inv1[self.pressure_nodes.ravel()] = np.argwhere(np.ones(self.pressure_nodes.shape,
+                                                                dtype=bool))
         pa, pb = inv1[r["pdofs"][:, 0]].T
         self._offsets = (a, b, ud0 % 2, pa, pb)
         return self._offsets
@@ -397,8 +401,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         """Φ (nc, 18, 2, nq), ∂Φ (nc, 18, 2, 2, nq) (physical gradient, [.., c, d, ..] =
         ∂_d of component c) and Ψ (nc, 4, nq) at the cut cells' quadrature points."""
         a, b, comp, pa, pb = self._local_offsets()
-        ls, lt = _lagrange2(cut.s), _lagrange2(cut.t)                       # (3, nc, nq)
-        ds, dt_ = _lagrange2_d(cut.s) / self._hx(cut), _lagrange2_d(cut.t) / self._hz(cut)
+        ls, lt = lagrange2(cut.s), lagrange2(cut.t)                       # (3, nc, nq)
+        ds, dt_ = lagrange2_d(cut.s) / self._hx(cut), lagrange2_d(cut.t) / self._hz(cut)
         nc, nq = cut.s.shape
         Phi = np.zeros((nc, 18, 2, nq))
         dPhi = np.zeros((nc, 18, 2, 2, nq))
@@ -424,8 +428,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         the pressure functions Ψ (nc, 4, nq).  Local velocity dof k is φ_{m_k} e_{c_k}
         (:meth:`_scalar_index`)."""
         _, _, _, pa, pb = self._local_offsets()
-        ls, lt = _lagrange2(cut.s), _lagrange2(cut.t)                       # (3, nc, nq)
-        ds, dt_ = _lagrange2_d(cut.s) / self._hx(cut), _lagrange2_d(cut.t) / self._hz(cut)
+        ls, lt = lagrange2(cut.s), lagrange2(cut.t)                       # (3, nc, nq)
+        ds, dt_ = lagrange2_d(cut.s) / self._hx(cut), lagrange2_d(cut.t) / self._hz(cut)
         nc, nq = cut.s.shape
         phi = (ls[:, None] * lt[None, :]).reshape(9, nc, nq).transpose(1, 0, 2)
         dphi = np.stack([(ds[:, None] * lt[None, :]).reshape(9, nc, nq),
@@ -493,8 +497,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         if self.graded:                 # unit sizes, scaled per face (_graded_face_values)
             h = length = 1.0
         along, across = (b, a) if normal == 0 else (a, b)
-        tang = _lagrange2(gp)[along]                                  # (18, 3)
-        d1 = [_lagrange2_d(np.array([1.0]))[across, 0], _lagrange2_d(np.array([0.0]))[across, 0]]
+        tang = lagrange2(gp)[along]                                  # (18, 3)
+        d1 = [lagrange2_d(np.array([1.0]))[across, 0], lagrange2_d(np.array([0.0]))[across, 0]]
         d2 = np.array([4.0, -8.0, 4.0])[across]
         out = []
         for k, dA, dB in ((1, d1[0] / h, d1[1] / h), (2, d2 / h**2, d2 / h**2)):
@@ -694,24 +698,6 @@ class TaylorHoodQ2Q1(Q2Lattice):
         if k is not None:
             Bv = Bv + np.einsum("eq,iq,jq->eij", k * r["bw"][None, :], r["bPhi"], r["bPhi"])
         return _bed_matrix(Bv, Bp, bud, bpd, n)
-
-
-class _Q2Q1StepSystem(StepSystem):
-    """A :class:`StepSystem` that can give the system of the same assembly with another bed
-    friction: :meth:`with_friction` (the active-set sweeps of one step,
-    :func:`femchute.stepper.step_sweeps`, change only the friction and the stuck dofs)."""
-
-    def __init__(self, base, friction, normal_force, rhs, active, friction_for):
-        super().__init__(base, friction, normal_force, rhs, active)
-        self._friction_for = friction_for
-
-    def with_friction(self, friction_of) -> "_Q2Q1StepSystem":
-        """The system ``assemble`` returns for the same arguments but ``friction_of``: the
-        base, right-hand side and normal-force operator are this one's (shared, not
-        copied), the friction matrix is rebuilt from this assembly's bed data."""
-        return _Q2Q1StepSystem(self.base, self._friction_for(friction_of),
-                               lambda: self.normal_force, self.rhs, self.active,
-                               self._friction_for)
 
 
 def _bed_matrix(Bv, Bp, bud, bpd, n):
