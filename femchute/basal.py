@@ -31,7 +31,8 @@
   "Voellmy drag").
 
 Bed laws are registered by their ``basal.law`` name like the element pairs and the time
-steppers: a new law is one class with a ``law`` name and a ``from_case(disc, basal)``
+steppers: a new law is one :class:`BedLaw` subclass with a ``law`` name and, if its
+constructor needs more than the discretisation, a ``from_case(disc, basal, gravity)``
 classmethod, decorated with :func:`register_bed_law`; the case loader accepts exactly the
 registered names.  Each law owns its checkpoint state (:meth:`BedLaw.state`,
 :meth:`BedLaw.load_state`).
@@ -68,20 +69,34 @@ class BedLaw:
 
     ``law`` is the ``basal.law`` name the class is registered under, ``name`` the label in
     run.log and summary.json; ``required_keys`` are the [basal] keys (unset by default) the
-    law needs.
+    law needs.  The capabilities below are declared here with the values of a law without
+    an active set; the steppers and the simulation read them, never probe for them.
     """
     name = "bed law"
     law = ""
     required_keys: tuple[str, ...] = ()
     #: whether :meth:`update` needs the bed reactions and normal forces (else None is passed)
     needs_reactions = False
+    #: whether the law needs the gravity g (m/s²): :meth:`from_case` refuses None then
+    uses_gravity = False
+    #: active-set sweeps a step may take besides its Picard sweeps (0: no active set)
+    max_iterations: int = 0
+    #: whether the last step's active-set sweeps returned to a state already solved (and
+    #: were ended by the cycle rule of docs/theory-bed.md)
+    cycled: bool = False
+    #: whether the last step reached ``max_iterations`` sweeps without a fixed point
+    limited: bool = False
+    #: steps so far whose active set did not settle within ``max_iterations`` sweeps
+    unconverged_steps: int = 0
 
     def __init__(self, disc):
         self.disc = disc
 
     @classmethod
-    def from_case(cls, disc, basal) -> "BedLaw":
-        """The law for the discretisation ``disc`` and the case's [basal] table."""
+    def from_case(cls, disc, basal, gravity: float | None = None) -> "BedLaw":
+        """The law for the discretisation ``disc``, the case's [basal] table and the
+        gravity g (m/s²; None where the caller has none, which a law with
+        ``uses_gravity`` refuses).  One signature for every law."""
         return cls(disc)
 
     def dirichlet_dofs(self) -> np.ndarray:
@@ -152,9 +167,9 @@ class Coulomb(FreeSlip):
         self.tan_delta = math.tan(math.radians(friction_angle_deg))
 
     @classmethod
-    def from_case(cls, disc, basal):
+    def from_case(cls, disc, basal, gravity=None):
         """The model registered as ``basal.coulomb_model``; subclasses build themselves."""
-        return COULOMB_MODELS.get(basal.coulomb_model).from_case(disc, basal)
+        return COULOMB_MODELS.get(basal.coulomb_model).from_case(disc, basal, gravity)
 
 
 @register_coulomb_model
@@ -188,9 +203,10 @@ class CoulombStick(Coulomb):
         self.limited = False
         self._solved: list = []         # (node_state, tensile) of each solve of this step
         self._ended = False             # the states were fixed by _end_cycle
+        self._bed_x = self._bed_order = None    # the bed nodes sorted by x (_advected)
 
     @classmethod
-    def from_case(cls, disc, basal):
+    def from_case(cls, disc, basal, gravity=None):
         return cls(disc, basal.friction_angle_deg, basal.active_set_iterations)
 
     def start_step(self, x_old, dt=None):
@@ -216,7 +232,7 @@ class CoulombStick(Coulomb):
         flowing material (the stretched flow front), which moves with it: at a front that
         advances by a cell a step the flags of the last step, left in place, are wrong at
         the front nodes in most steps and cost a solve each (docs/theory-bed.md)."""
-        if not hasattr(self, "_bed_x"):
+        if self._bed_x is None:
             xs = self.disc.velocity_dof_locations()[0, self.bed_u]
             self._bed_order = np.argsort(xs, kind="stable")
             self._bed_x = xs[self._bed_order]
@@ -344,7 +360,7 @@ class CoulombPaper(Coulomb):
     model = "paper"
 
     @classmethod
-    def from_case(cls, disc, basal):
+    def from_case(cls, disc, basal, gravity=None):
         return cls(disc, basal.friction_angle_deg)
 
     def friction(self):
@@ -416,9 +432,10 @@ class Voellmy(CoulombStick):
 
 def make_bed_law(disc, basal, gravity=None) -> BedLaw:
     """The bed law object for the case's [basal] table (the class registered as
-    ``basal.law``); ``gravity`` g (m/s²) is passed to the laws that set ``uses_gravity``
-    (the Voellmy drag g u²/ξ)."""
+    ``basal.law``); ``gravity`` g (m/s²) is passed to every law's :meth:`BedLaw.from_case`
+    (the laws that set ``uses_gravity``, the Voellmy drag g u²/ξ, need it)."""
     cls = BED_LAWS.get(basal.law)
-    if getattr(cls, "uses_gravity", False):
-        return cls.from_case(disc, basal, gravity=gravity)
-    return cls.from_case(disc, basal)
+    if cls.uses_gravity and gravity is None:
+        raise ValueError(f"basal.law = {basal.law!r} needs the gravity (make_bed_law(..., "
+                         "gravity=g))")
+    return cls.from_case(disc, basal, gravity)

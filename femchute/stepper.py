@@ -200,7 +200,7 @@ def step_sweeps(problem, region: FluidRegion, x_start, x_mass, dt_mass, friction
     x_lin = x_start                       # the linearisation point of the current sweep
     nu = disc.n_velocity
     picard_iterations = problem.picard_iterations
-    max_sweeps = picard_iterations + getattr(bed_law, "max_iterations", 0)
+    max_sweeps = picard_iterations + bed_law.max_iterations
     picard_done = 0
     system = None
     ordering = "minimum-degree"           # every fluid region (femchute.linsolve)

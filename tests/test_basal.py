@@ -141,3 +141,29 @@ def test_class_hierarchy_and_names():
     assert issubclass(CoulombStick, Coulomb) and issubclass(CoulombPaper, Coulomb)
     assert issubclass(Coulomb, FreeSlip) and issubclass(NoSlip, BedLaw)
     assert (CoulombStick.name, CoulombPaper.name) == ("coulomb (stick)", "coulomb (paper)")
+
+
+#: the capabilities every bed law declares (on BedLaw, with the values of a law without an
+#: active set), read by the steppers and the simulation without probing
+CAPABILITIES = {"max_iterations": int, "cycled": bool, "limited": bool,
+                "unconverged_steps": int, "uses_gravity": bool, "needs_reactions": bool}
+
+
+@pytest.mark.parametrize("law,model", [("no-slip", "stick"), ("free-slip", "stick"),
+                                       ("coulomb", "paper"), ("coulomb", "stick"),
+                                       ("voellmy", "stick")])
+def test_every_law_declares_its_capabilities_and_builds_by_one_signature(disc, law, model):
+    import inspect
+    for name in CAPABILITIES:
+        assert name in vars(BedLaw), f"BedLaw does not declare {name}"
+    assert (BedLaw.max_iterations, BedLaw.cycled, BedLaw.limited, BedLaw.unconverged_steps,
+            BedLaw.uses_gravity) == (0, False, False, 0, False)
+    classes = list(bed_laws().values()) + list(coulomb_models().values())
+    signatures = {tuple(inspect.signature(c.from_case).parameters) for c in classes}
+    assert signatures == {("disc", "basal", "gravity")}, signatures
+    bed = make_bed_law(disc, stick_basal(law=law, coulomb_model=model,
+                                         turbulence_coefficient=400.0), gravity=9.81)
+    for name, kind in CAPABILITIES.items():
+        assert isinstance(getattr(bed, name), kind), (law, name)
+    assert (bed.max_iterations > 0) is isinstance(bed, CoulombStick)
+    assert bed.uses_gravity is (law == "voellmy")
