@@ -2,15 +2,16 @@
 
 A stepper is bound once to a :class:`StepProblem` (discretisation, Dirichlet dofs, bed law,
 gravity, viscosity, Picard settings, linear solver) and then advances a state by
-``step(x_old, dt, region)``.  The steppers shipped are the semi-implicit BDF family of
-docs/theory-fem.md ("Time discretisation"): advecting velocity and ν_eff lagged
-(Oseen/Picard), one linear solve per step unless Picard sweeps or stick/slip changes
-(docs/theory-bed.md) ask for more; the re-solves of a stick/slip change keep the
-linearisation point and the assembled base matrix of their Picard sweep
-(:func:`step_sweeps`).  :class:`BDF` defines the family by its coefficients, as
-Dedalus defines its multistep schemes: order 1 is :class:`BackwardEuler`, order 2 the
-variable-step :class:`BDF2`; a step whose history is missing takes the formula of the order
-the history allows.  Steppers are registered by name like the discretisations.
+``step(x_old, dt, region)`` on a :class:`~femchute.cutcell.FluidRegion`.  The steppers shipped
+are the semi-implicit BDF family of docs/theory-fem.md ("Time discretisation"): advecting
+velocity and ν_eff lagged (Oseen/Picard), one linear solve per step unless Picard sweeps or
+stick/slip changes (docs/theory-bed.md) ask for more; the re-solves of a stick/slip change keep
+the linearisation point and the assembled base matrix of their Picard sweep
+(:func:`step_sweeps`).  Each order of :class:`BDF` is one class owning its coefficients and
+declaring its history, as Dedalus defines its multistep schemes: order 1 is
+:class:`BackwardEuler`, order 2 the variable-step :class:`BDF2`; a step whose history is
+missing takes the formula of the order the history allows.  Steppers are registered by name
+like the discretisations.
 """
 from __future__ import annotations
 
@@ -356,43 +357,57 @@ def _combine(coefficients, x_old, past):
 
 
 class BDF(Stepper):
-    """The semi-implicit BDF family, defined by its coefficients (:meth:`coefficients`):
-    the step of order k solves (u − x_eff)/Δt_eff + (a·∇)u − div(2 ν_eff D(u)) + ∇p = g
-    with x_eff = c₀ uⁿ − c₁ uⁿ⁻¹ − … and the lagged fields (a, ν_eff, the sign of the bed
-    slip) from u* = e₀ uⁿ − e₁ uⁿ⁻¹ − … (docs/theory-fem.md, "Time discretisation" and
-    "Second order").  The stepper keeps its own history (uⁿ⁻¹, Δtₙ₋₁); a step without a
-    usable history (see :meth:`_history_usable`) takes the order-1 formula, backward
-    Euler, and counts as a restart."""
-    #: orders whose coefficients :meth:`coefficients` knows
-    ORDERS = (1, 2)
+    """The semi-implicit BDF family: the step of order k solves (u − x_eff)/Δt_eff + (a·∇)u −
+    div(2 ν_eff D(u)) + ∇p = g with x_eff = c₀ uⁿ − c₁ uⁿ⁻¹ − … and the lagged fields (a,
+    ν_eff, the sign of the bed slip) from u* = e₀ uⁿ − e₁ uⁿ⁻¹ − … (docs/theory-fem.md,
+    "Time discretisation" and "Second order").
+
+    Each order is one subclass (as Dedalus' multistep schemes) that owns its formula and
+    declares its history: ``order``, ``history_length`` (the past levels uⁿ⁻¹, … it keeps,
+    order − 1), :meth:`formula` (its coefficients through order + 1 levels) and ``lower``
+    (the scheme of one order less, whose formula a step takes when the history holds fewer
+    levels).  The stepper keeps its own history (the past levels and their steps); a step
+    without a usable history (see :meth:`_history_usable`) takes the order-1 formula,
+    backward Euler, and a step below the stepper's order counts as a restart.  A BDF3 is one
+    new class: ``order = 3``, ``history_length = 2``, ``lower = BDF2`` and its
+    :meth:`formula`."""
+    #: the past levels uⁿ⁻¹, uⁿ⁻², … (and their steps) the formula needs: order − 1
+    history_length: int = 0
+    #: the scheme of one order less (None for order 1)
+    lower: type[BDF] | None = None
 
     def __init__(self, problem: StepProblem):
         super().__init__(problem)
-        if getattr(self, "order", None) not in self.ORDERS:
-            raise ValueError(f"BDF order {getattr(self, 'order', None)}: only orders "
-                             f"{self.ORDERS} are defined")
+        if self.history_length != self.order - 1:
+            raise ValueError(f"{type(self).__name__}: a BDF formula of order {self.order} "
+                             f"keeps {self.order - 1} past levels, not {self.history_length}")
         self._history = None
         self.restarts = 0           # steps taken below the stepper's order (first, restarts)
 
     @staticmethod
-    def coefficients(dts):
-        """(Δt_eff, c, e) of the formula through len(dts) + 1 levels, for the step sizes
-        dts = (Δtₙ, Δtₙ₋₁, …): x_eff = c₀ uⁿ − c₁ uⁿ⁻¹ − …, u* = e₀ uⁿ − e₁ uⁿ⁻¹ − ….
-        One step size: backward Euler, (Δtₙ, (1,), (1,)); two: :func:`_bdf2_coefficients`."""
-        if len(dts) == 1:
-            return dts[0], (1.0,), (1.0,)
-        if len(dts) == 2:
-            dt_eff, c_n, c_nm1, e_n, e_nm1 = _bdf2_coefficients(dts[0], dts[1])
-            return dt_eff, (c_n, c_nm1), (e_n, e_nm1)
-        raise ValueError(f"no BDF coefficients through {len(dts) + 1} levels")
+    @abstractmethod
+    def formula(dts) -> tuple[float, tuple, tuple]:
+        """(Δt_eff, c, e) of this order for the step sizes dts = (Δtₙ, Δtₙ₋₁, …) (``order``
+        of them): x_eff = c₀ uⁿ − c₁ uⁿ⁻¹ − …, u* = e₀ uⁿ − e₁ uⁿ⁻¹ − …."""
 
-    def step(self, x_old, dt, active_cells, *, picard_iterations=None, picard_tolerance=None):
-        """Advance x_old by dt (s; math.inf: the steady problem) on ``active_cells`` (as for
-        :meth:`Stepper.step`); returns (x_new, StepInfo).
-        The first step (and every step after a restart, see :meth:`_history_usable`) is a
-        backward-Euler step; the loop of solves is :func:`step_sweeps`."""
+    @classmethod
+    def coefficients(cls, dts):
+        """(Δt_eff, c, e) of the formula through len(dts) + 1 levels: this scheme's, or that
+        of the lower scheme of order len(dts) (:attr:`lower`)."""
+        scheme = cls
+        while scheme is not None and scheme.order > len(dts):
+            scheme = scheme.lower
+        if scheme is None or scheme.order != len(dts):
+            raise ValueError(f"no BDF coefficients through {len(dts) + 1} levels")
+        return scheme.formula(tuple(dts))
+
+    def step(self, x_old, dt, region, *, picard_iterations=None, picard_tolerance=None):
+        """Advance x_old by dt (s; math.inf: the steady problem) on ``region`` (as for
+        :meth:`Stepper.step`); returns (x_new, StepInfo).  The first step (and every step
+        after a restart, see :meth:`_history_usable`) is a backward-Euler step; the loop of
+        solves is :func:`step_sweeps`."""
         problem = self._problem_for(picard_iterations, picard_tolerance)
-        region = FluidRegion.of(active_cells)
+        region = FluidRegion.of(region)
         active_cells = region.cells
         past = self._past(x_old, dt, active_cells)
         if len(past) < self.order - 1:
@@ -409,15 +424,16 @@ class BDF(Stepper):
             friction = bed_law.friction
         bed_law.start_step(x_old, dt)
         x_new, info = step_sweeps(problem, region, x_star, x_eff, dt_eff, friction)
-        if self.order > 1:
-            self._remember(x_old, x_new, dt, active_cells)
+        if self.history_length:
+            self._remember(x_old, x_new, dt, active_cells, past)
         return x_new, info
 
     def _past(self, x_old, dt, active_cells):
-        """The usable history, [(uⁿ⁻¹, Δtₙ₋₁)], or [] (order 1, or a restart)."""
-        if self.order == 1 or not self._history_usable(x_old, dt, active_cells):
+        """The usable history, [(uⁿ⁻¹, Δtₙ₋₁), …] newest first, or [] (order 1, or a
+        restart)."""
+        if not self.history_length or not self._history_usable(x_old, dt, active_cells):
             return []
-        return [(self._history["x_old"], self._history["dt"])]
+        return [(x, dt_k) for x, dt_k in self._history["levels"]]
 
     def _history_usable(self, x_old, dt, active_cells):
         """The history applies if the last step ended in x_old on the same fluid cells.
@@ -427,9 +443,12 @@ class BDF(Stepper):
         backward Euler rather than mixing a history that does not exist.  So does any x_old
         that is not the last result (the caller reset or edited the state) and Δt = ∞."""
         h = self._history
-        if h is None or not np.isfinite(dt) or not np.isfinite(h["dt"]):
+        if h is None or not np.isfinite(dt):
             return False
-        if not (dt > 0 and h["dt"] > 0):
+        dts = [dt_k for _, dt_k in h["levels"]]
+        if not all(np.isfinite(dt_k) for dt_k in dts):
+            return False
+        if not (dt > 0 and all(dt_k > 0 for dt_k in dts)):
             return False
         if not np.array_equal(h["cells"], active_cells):
             return False
@@ -448,9 +467,11 @@ class BDF(Stepper):
             return friction_of(xq, disc.velocity_at(x_star, pts)[:, 0].reshape(np.shape(xq)))
         return c_at
 
-    def _remember(self, x_old, x_new, dt, active_cells):
-        self._history = dict(x_old=x_old.copy(), x_new=x_new.copy(), dt=float(dt),
-                             cells=active_cells.copy(),
+    def _remember(self, x_old, x_new, dt, active_cells, past):
+        """Keep uⁿ (x_old) and Δtₙ as the newest past level before the levels this step used
+        (at most ``history_length``), with the step's result and fluid cells."""
+        levels = ([(x_old.copy(), float(dt))] + list(past))[:self.history_length]
+        self._history = dict(levels=levels, x_new=x_new.copy(), cells=active_cells.copy(),
                              dofs=self.problem.disc.velocity_dofs_of_cells(active_cells))
 
     def reset(self):
@@ -458,14 +479,20 @@ class BDF(Stepper):
         self._history = None
 
     def state(self) -> dict:
-        """The history (uⁿ⁻¹, the last result, Δtₙ₋₁, its fluid cells and their velocity
-        dofs; None before the first step) and the restart count."""
+        """The history (the past levels [(uⁿ⁻¹, Δtₙ₋₁), …], the last result, its fluid cells
+        and their velocity dofs; None before the first step) and the restart count."""
         return {"history": copy.deepcopy(self._history), "restarts": self.restarts}
 
     def load_state(self, state: dict) -> None:
-        """Restore a :meth:`state` (also one saved as attributes, key ``_history``)."""
+        """Restore a :meth:`state` (also one saved as attributes, key ``_history``, and a
+        one-level history saved as ``x_old``, ``dt``)."""
         history = state["history"] if "history" in state else state.get("_history")
-        self._history = copy.deepcopy(history)
+        history = copy.deepcopy(history)
+        if history is not None and "levels" not in history:
+            history["levels"] = [(history.pop("x_old"), float(history.pop("dt")))]
+        if history is not None:
+            history["levels"] = [(x, float(dt_k)) for x, dt_k in history["levels"]]
+        self._history = history
         self.restarts = int(state.get("restarts", 0))
 
 
@@ -477,6 +504,12 @@ class BackwardEuler(BDF):
     history."""
     name = "backward-euler"
     order = 1
+    history_length = 0
+
+    @staticmethod
+    def formula(dts):
+        """(Δtₙ, (1,), (1,)): x_eff = u* = uⁿ."""
+        return dts[0], (1.0,), (1.0,)
 
 
 @register_stepper
@@ -484,7 +517,17 @@ class BDF2(BDF):
     """Semi-implicit BDF2 (variable step): second order in time, extrapolated lagged fields.
 
     The BDF formula of order 2 with the coefficients of :func:`_bdf2_coefficients`
-    (docs/theory-fem.md, "Second order"); ``restarts`` counts the steps taken as backward
-    Euler (the first step, and steps after the fluid cell set or the state changed)."""
+    (docs/theory-fem.md, "Second order"); it keeps one past level, and ``restarts`` counts
+    the steps taken as backward Euler (the first step, and steps after the fluid cell set or
+    the state changed)."""
     name = "bdf2"
     order = 2
+    history_length = 1
+    lower = BackwardEuler
+
+    @staticmethod
+    def formula(dts):
+        """The variable-step BDF2 coefficients of :func:`_bdf2_coefficients` for
+        dts = (Δtₙ, Δtₙ₋₁)."""
+        dt_eff, c_n, c_nm1, e_n, e_nm1 = _bdf2_coefficients(dts[0], dts[1])
+        return dt_eff, (c_n, c_nm1), (e_n, e_nm1)

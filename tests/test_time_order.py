@@ -182,3 +182,71 @@ def test_state_gives_an_identical_continuation(name):
         other.advance(dt)
     np.testing.assert_array_equal(other.x, sim.x)
     assert getattr(other.stepper, "restarts", 0) == getattr(sim.stepper, "restarts", 0)
+
+
+def lagrange_bdf(dts):
+    """(Δt_eff, c, e) of the variable-step BDF formula through len(dts) + 1 levels, from the
+    Lagrange polynomial through t_{n+1} = 0, t_n = −Δtₙ, …: its derivative at t_{n+1} for
+    x_eff and Δt_eff, the polynomial through t_n, t_{n−1}, … at t_{n+1} for u*."""
+    t = np.concatenate([[0.0], -np.cumsum(dts)])
+
+    def derivative_weight(j):
+        others = np.delete(t, j)
+        return (np.sum([np.prod(0.0 - np.delete(others, m)) for m in range(len(others))])
+                / np.prod(t[j] - others))
+
+    def extrapolation_weight(j):
+        others = np.delete(t[1:], j)
+        return np.prod(0.0 - others) / np.prod(t[1:][j] - others)
+
+    a = [derivative_weight(j) for j in range(len(t))]
+    w = [extrapolation_weight(j) for j in range(len(t) - 1)]
+    c = (-a[1] / a[0],) + tuple(a[j] / a[0] for j in range(2, len(t)))
+    e = (w[0],) + tuple(-wj for wj in w[1:])
+    return 1.0 / a[0], c, e
+
+
+class BDF3(BDF):
+    """A new order is one class: its order, history and formula, and the order below."""
+    name = "bdf3-test"
+    order = 3
+    history_length = 2
+    lower = BDF2
+    formula = staticmethod(lagrange_bdf)
+
+
+def test_a_new_bdf_order_is_one_class():
+    """BDF3 (not registered) from the class alone: its formula reduces to BDF2's through
+    three levels, its derivative is exact for cubics and its extrapolation for quadratics on a
+    variable grid; its steps go backward Euler -> BDF2 -> BDF3 as the history fills (two
+    restarts), keep two past levels in state(), and do better than BDF2 on the film (only
+    just: measured 4.90e-5 against 5.27e-5 at 40 steps, the O(Δt²) local error of the
+    backward-Euler start dominates both; the observed order 3 would need a third-order
+    start, which the family does not have)."""
+    np.testing.assert_allclose(np.concatenate([[x] if np.isscalar(x) else x
+                                               for x in lagrange_bdf((0.3, 0.2))]),
+                               np.concatenate([[x] if np.isscalar(x) else x
+                                               for x in BDF2.formula((0.3, 0.2))]), rtol=1e-13)
+    assert BDF3.coefficients((0.3,)) == BackwardEuler.formula((0.3,))
+    assert BDF3.coefficients((0.3, 0.2)) == BDF2.formula((0.3, 0.2))
+    dts = (0.1, 0.25, 0.15)
+    dte, c, e = BDF3.coefficients(dts)
+    t = np.concatenate([[0.5], 0.5 - np.cumsum(dts)])            # t_{n+1}, t_n, t_{n-1}, ...
+    q, dq = (lambda s: 1 - s + 2 * s**2 + 3 * s**3), (lambda s: -1 + 4 * s + 9 * s**2)
+    x_eff = c[0] * q(t[1]) - c[1] * q(t[2]) - c[2] * q(t[3])
+    assert abs((q(t[0]) - x_eff) / dte - dq(t[0])) < 1e-11
+    r = np.polynomial.Polynomial([2.0, -1.0, 5.0])
+    assert abs(e[0] * r(t[1]) - e[1] * r(t[2]) - e[2] * r(t[3]) - r(t[0])) < 1e-12
+
+    def run(stepper, n):
+        sim = build(layer_case(time={"end": T}), stepper=stepper)
+        for _ in range(n):
+            sim.advance(T / n)
+        return sim, sim.disc.velocity_at(sim.x, PTS)[:, 0]
+    sim, _ = run(BDF3, 4)
+    assert sim.stepper.restarts == 2 and len(sim.stepper.state()["history"]["levels"]) == 2
+    reference = film("bdf2", 640)[1]
+    e3 = np.abs(run(BDF3, 40)[1] - reference).max()
+    e2 = np.abs(run(BDF2, 40)[1] - reference).max()
+    print(f"film, 40 steps: BDF3 error {e3:.3e}, BDF2 {e2:.3e}")
+    assert e3 < e2
