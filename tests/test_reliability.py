@@ -157,3 +157,66 @@ def test_run_log_records_case_versions_solver_and_timings(tmp_path):
     for text in ("femchute", "scikit-fem", "linear solver", "[case]", "finished",
                  "timings=assembly:"):
         assert text in log, text
+
+
+# ----------------------------------------- a non-finite coefficient is named before the solve
+def _nan_viscosity(norm_D):
+    """A broken rheology: ν_eff = sqrt(−1 − |D|), NaN everywhere (with numpy's
+    'invalid value' warning when evaluated unguarded)."""
+    return np.sqrt(-1.0 - norm_D)
+
+
+@pytest.mark.parametrize("scheme", ["taylor-hood-q2q1", "taylor-hood-p2p1", "q2-p1disc"])
+def test_a_non_finite_viscosity_is_named_before_the_solve(scheme):
+    """The step reports the quantity, where and when in one line, raises before the linear
+    solve (no 'Factor is exactly singular'), and no numpy RuntimeWarning reaches the user."""
+    import warnings
+    from conftest import layer_case
+    sim = build(layer_case(discretisation={"scheme": scheme}))
+    sim.stepper.problem.viscosity_of = _nan_viscosity
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                 # any warning fails the test
+        with pytest.raises(SimulationError) as err:
+            sim.time_step(1e-3)
+    message = str(err.value)
+    assert message.startswith("non-finite effective viscosity nu_eff (")
+    assert "quadrature points, the first " in message and " m:" in message
+    assert ("at (x, z) = (" in message) or ("in grid cell (i, j) = (" in message)
+    assert message.endswith("at t = 0.001 s, step 1") and "\n" not in message
+    assert "singular" not in message and sim.solves == 0
+
+
+def test_a_non_finite_bed_factor_is_named_before_the_solve():
+    import warnings
+    from conftest import layer_case
+    sim = build(layer_case(basal={"law": "coulomb", "coulomb_model": "paper",
+                                  "friction_angle_deg": 20.0}))
+    sim.bed.friction = lambda: (lambda xq, ub: np.log(-1.0 - np.abs(ub)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(SimulationError) as err:
+            sim.time_step(1e-3)
+    message = str(err.value)
+    assert message.startswith("non-finite bed friction factor c_F (")
+    assert ", 0) m: the step system was not solved at t = 0.001 s, step 1" in message
+
+
+def test_a_non_finite_viscosity_in_a_cut_cell_names_the_cell():
+    """The fast Q2–Q1 cut-cell matrices and the generic cut assembly check their ν_eff too."""
+    from femchute.cutcell import fluid_region
+    from femchute.discretisation import TaylorHoodQ2Q1
+    from femchute.discretisation.assembly import NonFiniteCoefficient
+    d = TaylorHoodQ2Q1(0.6, 0.2, 6, 4)
+    region = fluid_region(np.full(6, 0.07), 6, 4, d.dx, d.dz, 0.01)
+    assert region.cut is not None
+    x = np.zeros(d.n_dofs)
+
+    def nan_in_cut_cells(norm_D):     # finite at the 9 (3) points of a full cell (edge), NaN
+        return np.full(np.shape(norm_D), 0.01 if np.shape(norm_D)[-1] <= 9 else np.nan)
+    with pytest.raises(NonFiniteCoefficient, match="non-finite effective viscosity") as fast:
+        d.assemble(region, x, x, 1e-3, (1.0, -9.0), nan_in_cut_cells)
+    assert "in grid cell (i, j) = (0, 1) with centre (x, z) = (0.05, 0.075) m" in str(fast.value)
+    with pytest.raises(NonFiniteCoefficient, match="non-finite effective viscosity") as generic:
+        d.assemble_generic(region, x, x, 1e-3, (1.0, -9.0), nan_in_cut_cells)
+    z = float(str(generic.value).split("at (x, z) = (")[1].split(",")[1].split(")")[0])
+    assert 0.05 < z < 0.07                              # a point of the cut part of row 1

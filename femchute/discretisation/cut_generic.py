@@ -29,9 +29,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..rheology import strain_rate_norm, viscosity_at
+from ..rheology import strain_rate_norm
 from ..cutcell import FluidRegion, require_region
-from .assembly import friction_parts, has_bed_terms, sorted_union
+from .assembly import at_points, bed_coefficients, effective_viscosity, has_bed_terms, sorted_union
 from .system import StepSystem
 
 __all__ = ["assemble_cut", "basis_at", "ghost_penalty", "reference_points"]
@@ -79,8 +79,9 @@ def _viscosity(viscosity_of, viscosity_field, xg, grad, pressure):
     """ν_eff (m²/s) at points: viscosity_field(x, z) if given, else from |D| and p."""
     if viscosity_field is not None:
         return np.broadcast_to(viscosity_field(xg[0], xg[1]), xg.shape[1:])
-    return viscosity_at(viscosity_of, strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
-                                                       grad[:, 1, 0], grad[:, 1, 1]), pressure)
+    return effective_viscosity(viscosity_of, strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
+                                                              grad[:, 1, 0], grad[:, 1, 1]),
+                               pressure, at_points(xg[0], xg[1]))
 
 
 def _group_terms(disc, group, x_adv, x_old, inv_dt, gravity, visc):
@@ -151,7 +152,7 @@ def _bed_terms(disc, cut, x_adv, x_old, visc, friction_of, n, zero):
     if friction_of is None:
         return zero, normal
     ubed = np.einsum("ke,ekq->eq", x_old[ud], phx)
-    c, k = friction_parts(friction_of(xg[0], ubed))
+    c, k = bed_coefficients(friction_of, xg[0], ubed)
     return (operator(c, k) if has_bed_terms(c, k) else zero), normal
 
 

@@ -21,8 +21,8 @@ from skfem import Basis, BilinearForm, ElementQuad2, ElementVector, FacetBasis, 
 
 from .. import forms
 from ..cutcell import CutQuadrature, FluidRegion, require_region
-from ..rheology import strain_rate_norm, viscosity_at
-from .assembly import friction_parts, has_bed_terms
+from ..rheology import strain_rate_norm
+from .assembly import at_points, bed_coefficients, effective_viscosity, has_bed_terms
 from .base import Discretisation
 from .cut_generic import assemble_cut
 from .system import StepSystem
@@ -271,8 +271,12 @@ class StructuredLattice(Discretisation):
             return viscosity_field(X[0], X[1])
         nu = self.n_velocity
         g = basis.interpolate(x_adv[:nu]).grad
-        return viscosity_at(viscosity_of, strain_rate_norm(g[0][0], g[0][1], g[1][0], g[1][1]),
-                            lambda: np.array(pbasis.interpolate(x_adv[nu:])))
+        def where(index):
+            X = np.array(basis.global_coordinates())
+            return at_points(X[0], X[1])(index)
+        return effective_viscosity(viscosity_of,
+                                   strain_rate_norm(g[0][0], g[0][1], g[1][0], g[1][1]),
+                                   lambda: np.array(pbasis.interpolate(x_adv[nu:])), where)
 
     def assemble_generic(self, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
                          friction_of=None, viscosity_field=None) -> StepSystem:
@@ -327,7 +331,7 @@ class StructuredLattice(Discretisation):
             return StepSystem(base, zero, normal, rhs, e["active"])
         xq = np.array(fbu.global_coordinates())[0]
         ubed = np.array(fbu.interpolate(x_old[:nu]))[0]
-        c, k = friction_parts(friction_of(xq, ubed))
+        c, k = bed_coefficients(friction_of, xq, ubed)
         friction = bed_operator(c, k) if has_bed_terms(c, k) else zero
         return StepSystem(base, friction, normal, rhs, e["active"])
 

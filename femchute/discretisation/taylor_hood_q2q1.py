@@ -17,8 +17,9 @@ import scipy.sparse as sp
 from skfem import ElementQuad1, FacetBasis
 
 from ..cutcell import FluidRegion, require_region
-from ..rheology import strain_rate_norm, viscosity_at
-from .assembly import friction_parts, has_bed_terms, sorted_union
+from ..rheology import strain_rate_norm
+from .assembly import (at_points, bed_coefficients, effective_viscosity, has_bed_terms, in_cells,
+                       sorted_union)
 from .base import register
 from .lattice import Q2Lattice, lagrange2, lagrange2_d
 from .system import StepSystem
@@ -130,6 +131,10 @@ class TaylorHoodQ2Q1(Q2Lattice):
                     div_z=np.einsum("kq,jq,q->kj", Psi, Szz, w),
                     rx=self.hx / self.hx[0], rz=self.hz / self.hz[0])
 
+    def _in_cells(self, cells):
+        """Where a value of an array of values per cell of ``cells`` (first axis) is."""
+        return in_cells(self, cells)
+
     def _cell_factors(self, r, cells):
         """(r_x, r_z) (ne,) of the cells: their size relative to cell 0 (graded grids)."""
         return r["rx"][cells // self.nz], r["rz"][cells % self.nz]
@@ -189,7 +194,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
             Ae, De = self._graded_cell_matrices(r, x_adv[ud], inv_dt, viscosity_of, x_adv[pd],
                                                 cells)
         else:
-            Ae, De = self._cell_matrices(r, x_adv[ud], inv_dt, viscosity_of, x_adv[pd])
+            Ae, De = self._cell_matrices(r, x_adv[ud], inv_dt, viscosity_of, x_adv[pd], cells)
         cut_terms = None
         if cut is not None:
             idx = np.searchsorted(cells, cut.cells)
@@ -251,7 +256,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
         def friction_for(friction_of):
             if friction_of is None:
                 return zero
-            cks = [friction_parts(friction_of(seg["xq"], seg["ubed"])) for seg in segments]
+            cks = [bed_coefficients(friction_of, seg["xq"], seg["ubed"]) for seg in segments]
             if not any(has_bed_terms(c, k) for c, k in cks):
                 return zero
             return operator(cks)
@@ -289,9 +294,11 @@ class TaylorHoodQ2Q1(Q2Lattice):
             else:
                 xq = ((cells // self.nz)[:, None] + cut.bed_s) * self.dx
         grad = np.einsum("ie,eicdq->ecdq", x_adv[bud], bd)
-        nu_b = viscosity_at(viscosity_of, strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
-                                                           grad[:, 1, 0], grad[:, 1, 1]),
-                            lambda: np.einsum("ke,ekq->eq", x_adv[bpd], bPsi))
+        nu_b = effective_viscosity(viscosity_of,
+                                   strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
+                                                    grad[:, 1, 0], grad[:, 1, 1]),
+                                   lambda: np.einsum("ke,ekq->eq", x_adv[bpd], bPsi),
+                                   at_points(xq, 0.0))
         return dict(bud=bud, bpd=bpd, bPhi=bPhi, bdx=bd[:, :, 0, 0, :], bPsi=bPsi, bw=bw,
                     xq=xq, nu=nu_b, ubed=np.einsum("ie,eiq->eq", x_old[bud], bPhi))
 
@@ -306,16 +313,19 @@ class TaylorHoodQ2Q1(Q2Lattice):
             Bv = Bv + np.einsum("eq,eiq,ejq->eij", k * seg["bw"], seg["bPhi"], seg["bPhi"])
         return _bed_matrix(Bv, Bp, seg["bud"], seg["bpd"], n)
 
-    def _cell_matrices(self, r, xe, inv_dt, viscosity_of, pe):
+    def _cell_matrices(self, r, xe, inv_dt, viscosity_of, pe, cells):
         """Element matrices of the active cells from their velocity dof values xe (18, ne)
         and pressure dof values pe (4, ne) (the pressure of ν_eff(|D|, p), read only if the
         rheology needs it): momentum Ae (ne, 18, 18) = Σ_q ν_eq K_q + Σ_dq a_deq C_dq + M/Δt,
-        and the divergence block De (ne, 4, 18) (the same in every cell)."""
+        and the divergence block De (ne, 4, 18) (the same in every cell); ``cells`` the grid
+        cells of xe (named where ν_eff is not finite)."""
         grad = np.einsum("ie,icdq->ecdq", xe, r["dPhi"])          # (ne, 2, 2, 9)
         adv = np.einsum("ie,icq->ecq", xe, r["Phi"])              # (ne, 2, 9)
-        nu_q = viscosity_at(viscosity_of, strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
-                                                           grad[:, 1, 0], grad[:, 1, 1]),
-                            lambda: np.einsum("ke,kq->eq", pe, r["Psi"]))   # (ne, 9)
+        nu_q = effective_viscosity(viscosity_of,
+                                   strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
+                                                    grad[:, 1, 0], grad[:, 1, 1]),
+                                   lambda: np.einsum("ke,kq->eq", pe, r["Psi"]),
+                                   self._in_cells(cells))                   # (ne, 9)
         ne, nl = xe.shape[1], r["mass"].shape[0]
         Ae = (nu_q @ r["visc"].reshape(-1, nl * nl)                      # Σ_q ν_eq K_q
               + adv.reshape(ne, -1) @ r["conv"].reshape(-1, nl * nl)    # Σ_dq a_deq C_dq
@@ -330,9 +340,11 @@ class TaylorHoodQ2Q1(Q2Lattice):
         scale = np.stack([1.0 / rx, 1.0 / rz])                     # ∂_d scales as 1/r_d
         grad = np.einsum("ie,icdq->ecdq", xe, r["dPhi"]) * scale.T[:, None, :, None]
         adv = np.einsum("ie,icq->ecq", xe, r["Phi"])              # (ne, 2, 9)
-        nu_q = viscosity_at(viscosity_of, strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
-                                                           grad[:, 1, 0], grad[:, 1, 1]),
-                            lambda: np.einsum("ke,kq->eq", pe, r["Psi"]))   # (ne, 9)
+        nu_q = effective_viscosity(viscosity_of,
+                                   strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
+                                                    grad[:, 1, 0], grad[:, 1, 1]),
+                                   lambda: np.einsum("ke,kq->eq", pe, r["Psi"]),
+                                   self._in_cells(cells))                   # (ne, 9)
         ne, nl = xe.shape[1], r["mass"].shape[0]
         flat = nl * nl
         adv = adv * np.stack([rz, rx], axis=1)[:, :, None]         # r_x r_z / r_d
@@ -462,9 +474,11 @@ class TaylorHoodQ2Q1(Q2Lattice):
         xs[:, comp, m] = xe                                     # nodal values per component
         grad = np.einsum("ecm,emdq->ecdq", xs, dphi)
         adv = np.einsum("ecm,emq->ecq", xs, phi)
-        nu_q = viscosity_at(viscosity_of, strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
-                                                           grad[:, 1, 0], grad[:, 1, 1]),
-                            lambda: np.einsum("ek,ekq->eq", pe, Psi))      # (nc, nq)
+        nu_q = effective_viscosity(viscosity_of,
+                                   strain_rate_norm(grad[:, 0, 0], grad[:, 0, 1],
+                                                    grad[:, 1, 0], grad[:, 1, 1]),
+                                   lambda: np.einsum("ek,ekq->eq", pe, Psi),
+                                   self._in_cells(cut.cells))               # (nc, nq)
         pw = phi * w[:, None, :]
         mass_s = np.einsum("eaq,ebq->eab", pw, phi)
         visc_s = np.einsum("eadq,ebfq->edfab", dphi * (nu_q * w)[:, None, None, :], dphi)
@@ -669,9 +683,11 @@ class TaylorHoodQ2Q1(Q2Lattice):
         bud = r["udofs"][:, bed_cells]                              # (18, nb)
         bpd = r["pdofs"][:, bed_cells] + nu
         bg = np.einsum("ie,icdq->ecdq", x_adv[bud], r["bdPhi"])     # (nb, 2, 2, 3)
-        nu_b = viscosity_at(viscosity_of, strain_rate_norm(bg[:, 0, 0], bg[:, 0, 1],
-                                                           bg[:, 1, 0], bg[:, 1, 1]),
-                            lambda: np.einsum("ke,kq->eq", x_adv[bpd], r["bPsi"]))  # (nb, 3)
+        nu_b = effective_viscosity(viscosity_of,
+                                   strain_rate_norm(bg[:, 0, 0], bg[:, 0, 1],
+                                                    bg[:, 1, 0], bg[:, 1, 1]),
+                                   lambda: np.einsum("ke,kq->eq", x_adv[bpd], r["bPsi"]),
+                                   self._in_cells(bed_cells))               # (nb, 3)
 
         def normal():
             return self._bed_operator(r, np.ones_like(nu_b), nu_b, bud, bpd, n)
@@ -683,7 +699,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
             if not points:
                 points.extend([(bed_cells // self.nz)[:, None] * self.dx + r["bx"][None, :],
                                np.einsum("ie,iq->eq", x_old[bud], r["bPhi"])])
-            c, k = friction_parts(friction_of(*points))
+            c, k = bed_coefficients(friction_of, *points)
             return (self._bed_operator(r, c, nu_b, bud, bpd, n, k) if has_bed_terms(c, k)
                     else zero)
         return friction_for, normal
