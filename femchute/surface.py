@@ -258,7 +258,7 @@ class MarkerSurface(MarkerTracked):
                  cut_cells: bool = True, min_fraction: float = 0.01):
         super().__init__(grid, MarkerSet.empty(grid, markers_per_cell), cut_cells,
                          min_fraction, outflow=True)
-        self.trace = getattr(inflow, "trace", "nodal")
+        self.trace = inflow.trace
         self.inflow_velocity = inflow_profile(inflow.profile, inflow.mean_velocity,
                                               inflow.height, inflow.alpha, inflow.beta)
         self.injector = Injector(grid, markers_per_cell, inflow.height, self.inflow_velocity)
