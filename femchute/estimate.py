@@ -79,12 +79,14 @@ COUNT_CAP = 10 ** 15
 
 
 def output_count(end: float, every: float) -> int:
-    """Output times of a run to ``end`` every ``every`` s: t = 0, k·every, and the end."""
+    """Output times of a run to ``end`` every ``every`` s: t = 0, k·every, and the end (one
+    with the last k·every when the two are one time, femchute.loop.same_time)."""
+    from .loop import MERGE_RTOL
     ratio = end / every if every > 0 else math.inf
     if not math.isfinite(ratio) or ratio > COUNT_CAP:
         return COUNT_CAP
-    n = math.floor(ratio * (1 + 1e-12))
-    return n + 1 + (0 if abs(n * every - end) <= 1e-12 * end else 1)
+    n = math.floor(ratio * (1 + MERGE_RTOL))
+    return n + 1 + (0 if abs(n * every - end) <= MERGE_RTOL * end else 1)
 
 
 def estimate(case) -> Estimate:

@@ -40,6 +40,16 @@ class StopRequested(KeyboardInterrupt):
 
 #: relative tolerance with which a step is taken to land on its target time
 LANDING_RTOL = 1e-12
+#: relative tolerance within which two times are one (an end time typed to ten digits and an
+#: output time k·every computed to sixteen): the loop lands on the first of them and takes
+#: it as both, instead of a sliver step between them (a step of 3e-11 s after one of 1e-3 s
+#: gives a bed pressure 10^4 times too large)
+MERGE_RTOL = 1e-9
+
+
+def same_time(a: float, b: float) -> bool:
+    """Whether two times (s) are one within :data:`MERGE_RTOL` (relative)."""
+    return abs(a - b) <= MERGE_RTOL * max(abs(a), abs(b))
 
 
 class EveryStep:
@@ -70,7 +80,7 @@ class TimeInterval:
 
     def due(self, t: float, landed_on: float | None) -> bool:
         if self.aligned:
-            return landed_on is not None and landed_on == self.next_time
+            return landed_on is not None and same_time(landed_on, self.next_time)
         return t >= self.next_time * (1 - LANDING_RTOL)
 
     def advance(self, t: float) -> None:
@@ -116,12 +126,24 @@ class TimeLoop:
         return min(times + [self.end])
 
     def aligned_dt(self, dt: float) -> float:
-        """dt shortened to land on :meth:`target`."""
-        return min(dt, self.target() - self.model.t)
+        """dt shortened to land on :meth:`target`, or lengthened onto it when it would stop
+        short of it by less than round-off (:func:`same_time`; the next step would be a
+        sliver)."""
+        t = self.model.t
+        target = self.target()
+        gap = target - t
+        if dt >= gap:
+            return gap
+        if same_time(t + dt, target) and not _landed(t + dt, target):
+            return gap
+        return dt
 
     @property
     def finished(self) -> bool:
-        return self.model.t >= self.end * (1 - LANDING_RTOL)
+        """The time is the end (within round-off: an end a sliver past the output time the
+        loop landed on is that output time)."""
+        t = self.model.t
+        return t >= self.end * (1 - LANDING_RTOL) or same_time(t, self.end)
 
     def time_step(self, dt: float) -> None:
         """One step of the model, then the callbacks that are due."""
@@ -132,12 +154,13 @@ class TimeLoop:
         except self.step_errors as exc:
             raise SimulationError(f"{exc} at t = {m.t + dt:.6g} s, step {m.steps + 1}") from None
         t = m.t
-        landed = target if t >= target * (1 - LANDING_RTOL) - 1e-15 else None
+        landed = target if _landed(t, target) or same_time(t, target) else None
+        at_end = landed is not None and same_time(landed, self.end)
         for cb in self.callbacks.values():
             on_schedule = cb.schedule.due(t, landed)
             if on_schedule:
                 cb.schedule.advance(t)
-            if on_schedule or (cb.at_end and landed is not None and landed == self.end):
+            if on_schedule or (cb.at_end and at_end):
                 cb.func(self.model)
 
     def next_dt(self) -> float:
@@ -168,11 +191,16 @@ class TimeLoop:
             interval = getattr(cb.schedule, "interval", None)
             if not getattr(cb.schedule, "aligned", False) or interval is None:
                 continue
-            if interval < self.dt_min or interval <= abs(self.end) * 1e-12:
+            if interval < self.dt_min or interval <= abs(self.end) * MERGE_RTOL:
                 raise SimulationError(
                     f"the {name} interval {interval:.3g} s is below the smallest time step "
                     f"(time.dt_min = {self.dt_min:.3g} s) or too short for t = {self.end:.6g} "
                     "s: outputs more frequent than the steps allow")
+
+
+def _landed(t: float, target: float) -> bool:
+    """A step that ended at ``t`` landed on ``target`` (to :data:`LANDING_RTOL`)."""
+    return t >= target * (1 - LANDING_RTOL) - 1e-15
 
 
 class _LastSignal:

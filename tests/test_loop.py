@@ -3,6 +3,7 @@ known: a constant stable step, so the step sequence and the output times can be 
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from femchute.cases import load_case
@@ -90,3 +91,53 @@ def test_user_callback_runs_in_the_simulation_loop_at_its_times(tmp_path):
     sim.run(tmp_path / "run")
     assert seen == pytest.approx([2.5e-3, 5e-3, 7.5e-3, 1e-2], rel=1e-12)
     assert math.isclose(sim.t, 0.01, rel_tol=1e-12)
+
+
+# ------------------------------------------------------------------- no sliver steps
+EVERY = 0.025240938867307612          # four intervals end 3.1e-11 s before END
+END = 0.1009637555
+
+
+@pytest.mark.parametrize("end", [END, 4 * EVERY - (END - 4 * EVERY)])
+def test_an_end_within_round_off_of_an_output_time_lands_on_it(end):
+    """An end 3.1e-11 s past (or before) the fourth output time: the loop lands there and
+    ends, with one output at that time and no sliver step after it."""
+    m = Clock(0.004)
+    loop = TimeLoop(m, end=end)
+    seen = []
+    loop.add_callback("out", lambda mod: seen.append(mod.t), TimeInterval(EVERY), at_end=True)
+    loop.run()
+    assert min(m.dts) > 1e-3                     # steps of 0.004 cut to the outputs, no sliver
+    assert len(seen) == 4 and seen[-1] == m.t
+    assert m.t == pytest.approx(end, rel=1e-9)
+
+
+def test_a_step_that_would_stop_a_sliver_short_of_an_output_time_lands_on_it():
+    """A stable step 1e-11 s shorter than the way to the output time: the step is taken to
+    the output time (not 1e-11 s short of it, with a step of 1e-11 s after it)."""
+    m = Clock(0.1 - 1e-11)
+    loop = TimeLoop(m, end=0.2)
+    seen = []
+    loop.add_callback("out", lambda mod: seen.append(mod.t), TimeInterval(0.1), at_end=True)
+    loop.run()
+    assert m.dts == [0.1, 0.1] and seen == [0.1, 0.2]
+
+
+def test_the_release_of_the_issue_takes_no_sliver_step(tmp_path):
+    """A release with time.end four output intervals and 3.1e-11 s: the last step is an
+    ordinary one, its bed pressure that of the steps before, and the final output is at the
+    fourth output time."""
+    from femchute.io import read_run
+    case = load_case(ROOT / "cases" / "release" / "column-collapse.toml",
+                     [f"time.end={END}", f"output.every={EVERY!r}", "mesh.nx=20",
+                      "mesh.nz=6"])
+    summary = build(case).run(tmp_path / "run")
+    run = read_run(tmp_path / "run")
+    dt = run.timeseries["dt"]
+    assert dt[-1] > 0.1 * dt[-2]
+    assert summary["t_end"] == pytest.approx(4 * EVERY, rel=1e-9)
+    times = np.unique(run.profiles["t"])
+    assert len(times) == 5 and times[-1] == summary["t_end"]
+    p = run.profiles["p_base"]
+    last, before = p[run.profiles["t"] == times[-1]], p[run.profiles["t"] == times[-2]]
+    assert np.nanmax(last) < 10 * np.nanmax(before)
