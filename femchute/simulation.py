@@ -432,7 +432,7 @@ class Simulation:
     # ------------------------------------------------------------- checkpoint state
     #: state keys added after checkpoint format 3 was fixed: an older checkpoint without them
     #: is resumed with their defaults (load_state)
-    STATE_KEYS_ADDED = ("courant_retries", "active_set_cycles")
+    STATE_KEYS_ADDED = ("courant_retries", "active_set_cycles", "stopped_by")
 
     def state(self) -> dict:
         """Everything the time loop needs to continue exactly (a checkpoint): the
@@ -445,7 +445,7 @@ class Simulation:
                 "active_dofs": int(self.active_dofs), "timings": dict(self.timings),
                 "bed": self.bed.state(), "stepper": self.stepper.state(),
                 "surface": self.surface.state(),
-                "assembly_cache": self.disc.cache_state()}
+                "assembly_cache": self.disc.cache_state(), "stopped_by": self.stopped_by}
 
     def load_state(self, st: dict) -> None:
         """Restore a :meth:`state` (same case, same discretisation)."""
@@ -466,6 +466,14 @@ class Simulation:
         self.surface.load_state(st["surface"])
         self.surface.wall_time = self.timings["markers"]
         self.disc.load_cache_state(st["assembly_cache"])
+        # a run stopped by time.stop_kinetic_energy stays stopped where it stopped (its
+        # checkpoint there is written after the stop; a resume of it must not run on)
+        stopped = st.get("stopped_by")
+        if stopped not in (None, "kinetic_energy"):
+            raise SimulationError(f"checkpoint: stopped_by = {stopped!r} is not a stop")
+        self.stopped_by = stopped
+        if stopped is not None:
+            self.loop.end = self.t
 
     def release_caches(self) -> None:
         """Forget what a resumed run would not have (the solver's cached analysis)."""

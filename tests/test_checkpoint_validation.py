@@ -124,6 +124,17 @@ def test_out_of_range_positions_are_refused_before_anything_changes(damaged, cha
     refused(expect)
 
 
+def test_a_stop_that_is_no_stop_is_refused(damaged):
+    """stopped_by (time.stop_kinetic_energy: the run stays stopped at its checkpoint) is
+    None or "kinetic_energy"."""
+    out, refused = damaged
+
+    def change(meta):
+        meta["tree"]["dict"]["sim"]["dict"]["stopped_by"] = "forever"
+    change_meta(out / "checkpoint.npz", change)
+    refused("stopped_by")
+
+
 def test_fields_written_beyond_what_fields_h5_holds_is_refused(damaged):
     out, refused = damaged
     # 3 output times so far in the tables: claim 4 field steps after cutting the .h5 to 2

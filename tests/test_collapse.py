@@ -46,6 +46,26 @@ def test_the_collapse_stops_by_its_kinetic_energy_as_at_its_end(stopped_run):
     assert run.summary["t_end"] == t
 
 
+@pytest.mark.parametrize("extra", [[], ["--set", "time.end=2.0"]])
+def test_a_resumed_stopped_collapse_ends_where_it_stopped(stopped_run, tmp_path, extra):
+    """--resume of the stopped run (its last checkpoint is the one at the stop, as for a run
+    killed while it wrote its last files), with its end time or a later one: it ends where
+    the uninterrupted run ended, its tables byte for byte."""
+    import json
+    import shutil
+
+    from femchute.cli import main
+    _, _, summary, run = stopped_run
+    again = tmp_path / "again"
+    shutil.copytree(run.path, again)
+    assert main(["run", "--resume", str(again), "--quiet", *extra]) == 0
+    resumed = json.loads((again / "summary.json").read_text())
+    assert (resumed["t_end"], resumed["steps"]) == (summary["t_end"], summary["steps"])
+    assert resumed["details"]["stopped_by"] == "kinetic_energy"
+    for name in ("profiles.csv", "stations.csv", "timeseries.csv"):
+        assert (again / name).read_bytes() == (run.path / name).read_bytes(), name
+
+
 def test_the_stop_follows_the_rule_of_the_key(stopped_run):
     """Below f × peak at every step of the last output interval, not of the one before."""
     case, _, summary, run = stopped_run
