@@ -217,13 +217,17 @@ class _SignalSeen:
     SIGINT, and remembers the signal (a library that turns the KeyboardInterrupt of an
     interrupted import into another error still gives exit code 130, SIGTERM 143)."""
 
+    femchute_handler = True
+
     def __init__(self):
         self.seen = False
         self.signum: int | None = None
 
     def __call__(self, signum, frame):
+        from .loop import last_signal
         self.seen = True
         self.signum = signum
+        last_signal.set(signum)         # (the exit code of a command that catches it: 143)
         raise KeyboardInterrupt
 
 

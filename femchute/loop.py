@@ -261,9 +261,11 @@ class InterruptFlag:
 
 
 def _ours(handler) -> bool:
-    """A SIGTERM handler a time loop may replace: the default, or femchute's own (which
-    raises KeyboardInterrupt, as the command line installs)."""
-    return handler in (signal.SIG_DFL, None) or type(handler).__name__ == "_SignalSeen"
+    """A SIGTERM handler a time loop may replace: the default, or femchute's own (the
+    command line's, which raises KeyboardInterrupt, or a sweep worker's; they carry
+    ``femchute_handler = True``)."""
+    return (handler in (signal.SIG_DFL, None) or type(handler).__name__ == "_SignalSeen"
+            or getattr(handler, "femchute_handler", False) is True)
 
 
 @contextlib.contextmanager

@@ -264,9 +264,111 @@ def _limit_threads():
         os.environ.setdefault(var, "1")
 
 
+#: a sweep worker's stop: the signal (SIGINT/SIGTERM) the sweep passed on to it, and whether
+#: a variant is running (then the signal interrupts it; between variants it only stops the
+#: worker from starting another)
+_WORKER_STOP: dict = {"signum": None, "armed": False, "worker": False}
+
+
+def _worker_signal(signum, frame):
+    """A sweep worker's SIGINT/SIGTERM handler (outside the time loop, which takes the
+    signal itself and stops after its step)."""
+    from .loop import last_signal
+    last_signal.set(signum)
+    _WORKER_STOP["signum"] = signum
+    if _WORKER_STOP["armed"]:
+        raise KeyboardInterrupt
+    _exit_if_orphaned()
+
+
+def _exit_if_orphaned() -> None:
+    """End a stopped worker whose sweep is gone (no one takes its results, and its queue
+    would block it for ever)."""
+    parent = _WORKER_STOP.get("parent")
+    if parent is not None and os.getppid() != parent:
+        os._exit(128 + int(_WORKER_STOP["signum"] or 15))
+
+
+_worker_signal.femchute_handler = True          # (a time loop may replace it: loop._ours)
+
+
+def _worker_start(parent: int) -> None:
+    """Start of a local pool's worker: its own process group (the terminal's Ctrl-C reaches
+    the sweep only, which passes it on once), the stop handler, and SIGTERM when the sweep
+    dies (Linux: even by kill -9 no worker outlives it)."""
+    import signal
+    _limit_threads()
+    _WORKER_STOP.update(worker=True, parent=parent)   # (the loop's signal stops it too)
+    try:
+        os.setpgrp()
+    except OSError:
+        pass
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _worker_signal)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:                  # the sweep died while this one started
+        _worker_signal(signal.SIGTERM, None)
+
+
 def run_variant(case_path: str, overrides: list[str], out_dir: str, name: str) -> dict:
     """Run one variant (in a worker process) unless its directory holds a finished run;
-    returns its scalar results plus ``skipped``, ``message`` and ``dir``."""
+    returns its scalar results plus ``skipped``, ``message`` and ``dir``.  A worker the
+    sweep stopped (:func:`_worker_signal`) starts none ("not started"); one stopped while
+    it runs returns status "interrupted" (the run wrote its checkpoint)."""
+    from .loop import last_signal
+    if _WORKER_STOP["signum"] is not None or \
+            (_WORKER_STOP["worker"] and last_signal.get() is not None):
+        return {"status": "not started", "message": "the sweep was stopped",
+                "dir": str(out_dir), "skipped": False}
+    _WORKER_STOP["armed"] = True
+    try:
+        return _run_variant(case_path, overrides, out_dir, name)
+    except KeyboardInterrupt:
+        _WORKER_STOP["armed"] = False
+        _WORKER_STOP["signum"] = last_signal.get() or 2
+        _exit_if_orphaned()                     # (its run wrote its checkpoint)
+        return _interrupted_variant(Path(out_dir))
+    finally:
+        _WORKER_STOP["armed"] = False
+
+
+def _interrupted_variant(out: Path) -> dict:
+    """The result of a variant stopped by the sweep's signal: what its directory says."""
+    res = _directory_result(out)
+    if res["status"] in ("not started", "running"):
+        res["status"] = "interrupted"
+    res.update(skipped=False, dir=str(out))
+    return res
+
+
+def _directory_result(out: Path, case=None) -> dict:
+    """The row of a variant as its directory has it: its summary.json's status, message and
+    scalars; "not started" when it holds no run (or, with ``case``, another case's)."""
+    from .checkpoint import case_text
+    try:
+        run = RunDirectory(out)
+        summary = run.summary
+        if not isinstance(summary, dict):
+            raise RunDirectoryError("summary.json is not an object")
+        if case is not None and case_text(run.case) != case_text(case):
+            return {"status": "not started", "message": f"{out} holds another case's run"}
+    except (RunDirectoryError, OSError, ValueError):
+        return {"status": "not started", "message": ""}
+    try:
+        res = run_scalars(run)
+    except (OSError, ValueError, KeyError, TypeError, RunDirectoryError) as exc:
+        res = {"status": str(summary.get("status", "?")), "message": f"no results: {exc}"}
+    res.setdefault("message", str(summary.get("message", "")))
+    return res
+
+
+def _run_variant(case_path: str, overrides: list[str], out_dir: str, name: str) -> dict:
+    """:func:`run_variant` of a worker that was not stopped."""
     _limit_threads()
     from .simulation import SimulationError, run_case
     out = Path(out_dir)
@@ -359,11 +461,66 @@ def _executor(workers: int, scheduler):
     import multiprocessing as mp
     _limit_threads()          # inherited by the spawned workers before numpy loads
     pool = cf.ProcessPoolExecutor(max_workers=max(1, workers),
-                                  mp_context=mp.get_context("spawn"))
+                                  mp_context=mp.get_context("spawn"),
+                                  initializer=_worker_start, initargs=(os.getpid(),))
 
     def close(cancel=False):
-        pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        if not cancel:
+            pool.shutdown(wait=True)
+            return
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        stop_workers(procs)
     return pool.submit, cf.as_completed, close
+
+
+#: seconds the workers of an interrupted sweep have to finish their step, write their
+#: checkpoints and release their locks before they are killed
+STOP_GRACE_S = 30.0
+
+
+def stop_workers(procs, grace: float = STOP_GRACE_S) -> None:
+    """Pass the signal that stopped the sweep (SIGINT or SIGTERM) on to its worker
+    processes, wait up to ``grace`` s for them to end (each stops after its step and writes
+    its checkpoint), then kill those left; a second signal meanwhile is passed on too (the
+    workers stop at once, in the middle of their step) and shortens the wait to 5 s."""
+    import signal
+
+    from .loop import last_signal, sigint_deferred
+    signum = last_signal.get() or signal.SIGINT
+
+    def send(sig):
+        for p in procs:
+            try:
+                if p.is_alive():
+                    os.kill(p.pid, sig)
+            except (OSError, ValueError, AttributeError):
+                pass
+    with sigint_deferred() as pending:
+        send(signum)
+        deadline = time.monotonic() + grace
+        passed = 0
+        while time.monotonic() < deadline and any(_alive(p) for p in procs):
+            if len(pending) > passed:
+                passed = len(pending)
+                send(pending[-1])
+                deadline = min(deadline, time.monotonic() + 5.0)
+            time.sleep(0.05)
+        for p in procs:
+            if _alive(p):
+                p.kill()
+        for p in procs:
+            try:
+                p.join(5.0)
+            except (OSError, ValueError, AssertionError):
+                pass
+
+
+def _alive(p) -> bool:
+    try:
+        return p.is_alive()
+    except (OSError, ValueError, AssertionError):
+        return False
 
 
 def _report_line(name: str, res: dict, n_done: int, n_all: int) -> str:
@@ -441,32 +598,86 @@ def run_sweep(case_path, vary: list[str], out_dir, workers: int = 1, scheduler=N
 
 def _sweep(case_path, var, keys, cases, overrides, out_dir, workers, scheduler, stream):
     """run_sweep with the sweep directory locked."""
-    rows = [dict(variant=name, **vals, status="pending") for name, vals in var]
+    rows = [dict(variant=name, **vals, status="pending", dir=name) for name, vals in var]
     table = out_dir / "sweep.csv"
     _write_table(table, keys, rows)
     done = [0]
+    reported: set[int] = set()
 
     def report(i, res):
         done[0] += 1
-        rows[i].update({k: v for k, v in res.items() if k not in ("skipped", "traceback")})
-        rows[i]["dir"] = os.path.relpath(res.get("dir", out_dir / var[i][0]), out_dir)
+        reported.add(i)
+        _set_row(rows[i], res, out_dir, var[i][0])
         _write_table(table, keys, rows)
         print(_report_line(var[i][0], res, done[0], len(var)), file=stream, flush=True)
         if res.get("traceback"):
             print(res["traceback"], file=sys.stderr, flush=True)
 
     todo = []
-    for i, (name, vals) in enumerate(var):
-        d = out_dir / name
-        if finished(d, cases[i]):
-            res = run_scalars(d)
-            res.update(skipped=True, dir=str(d), message="")
-            report(i, res)
-        else:
-            todo.append(i)
-    if todo:
-        _run_pending(case_path, var, todo, overrides, out_dir, workers, scheduler, report)
+    try:
+        for i, (name, vals) in enumerate(var):
+            d = out_dir / name
+            if finished(d, cases[i]):
+                res = run_scalars(d)
+                res.update(skipped=True, dir=str(d), message="")
+                report(i, res)
+            else:
+                todo.append(i)
+        if todo:
+            _run_pending(case_path, var, todo, overrides, out_dir, workers, scheduler,
+                         report)
+    finally:
+        # (also when interrupted: the workers are stopped by now) every row says what its
+        # directory holds
+        from .loop import last_signal, sigint_deferred
+        with sigint_deferred() as pending:
+            _agree_with_directories(rows, var, cases, out_dir, reported)
+            _write_table(table, keys, rows)
+        if pending:
+            last_signal.set(pending[-1])
+            raise KeyboardInterrupt
     return rows
+
+
+def _set_row(row: dict, res: dict, out_dir: Path, name: str) -> None:
+    """Fill a sweep.csv row from a variant's result."""
+    for c in SCALAR_COLUMNS:
+        row.pop(c, None)
+    row.update({k: v for k, v in res.items() if k not in ("skipped", "traceback")})
+    row["dir"] = os.path.relpath(res.get("dir", out_dir / name), out_dir)
+
+
+def _agree_with_directories(rows, var, cases, out_dir: Path, reported: set) -> None:
+    """Make sweep.csv agree with the run directories: a variant never reported (the sweep
+    was interrupted) gets what its directory holds ("not started" when nothing), and a
+    reported one whose directory's summary.json says another status gets the directory's
+    (a worker that died: status "error", its message naming the directory's status)."""
+    for i, (name, _) in enumerate(var):
+        row, d = rows[i], out_dir / name
+        if row.get("status") == "bad-input":
+            continue                    # (the directory holds another case's run, kept)
+        res = _directory_result(d, cases[i])
+        theirs = res.get("status")
+        if i not in reported:
+            if theirs == "running":     # (its worker was killed at the end of the grace)
+                res.update(status="interrupted", message=(
+                    f"killed while running; {d}/summary.json says 'running'; resume with "
+                    f"femchute run --resume {d}"))
+            elif theirs == "not started" and not res.get("message"):
+                res["message"] = "the sweep was stopped before it started"
+            res["dir"] = str(d)
+            _set_row(row, res, out_dir, name)
+        elif theirs != row.get("status") and theirs != "not started":
+            if theirs == "running":
+                row["status"] = "error"
+                row["message"] = (f"{row.get('message') or 'the worker died'}; "
+                                  f"{d}/summary.json says 'running' (resume with femchute "
+                                  f"run --resume {d})")
+            else:
+                before = row.get("message") or row.get("status")
+                res["dir"] = str(d)
+                _set_row(row, res, out_dir, name)
+                row["message"] = "; ".join(m for m in (res.get("message"), before) if m)
 
 
 # -------------------------------------------------------------------------------- CLI
@@ -500,9 +711,14 @@ def _main(args) -> int:
         rows = run_sweep(args.case, args.vary, out, workers=args.workers,
                          scheduler=args.scheduler, overrides=args.set, allow=args.yes)
     except KeyboardInterrupt:
-        print(f"\nfemchute sweep: interrupted; finished variants are kept in {out}",
-              file=sys.stderr)
-        return 130
+        import signal
+
+        from .loop import last_signal
+        term = last_signal.get() == signal.SIGTERM
+        print(f"femchute sweep: {'terminated' if term else 'interrupted'}; the running "
+              "variants wrote their checkpoints (femchute run --resume DIR continues one); "
+              f"table {out / 'sweep.csv'}", file=sys.stderr)
+        return 143 if term else 130
     bad = [r["variant"] for r in rows if r.get("status") != "finished"]
     print(f"sweep: {len(rows) - len(bad)}/{len(rows)} variants finished in "
           f"{time.perf_counter() - t0:.1f} s; table {out / 'sweep.csv'}")

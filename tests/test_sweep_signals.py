@@ -1,0 +1,107 @@
+"""femchute sweep stopped by a signal to its own process (as schedulers send it): the running
+variants stop after their step, write their checkpoints and release their locks, the sweep
+exits with 130 (SIGINT) or 143 (SIGTERM) within seconds, no worker outlives it, and sweep.csv
+says what each run directory holds (docs/outputs.md)."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from femchute.rundir_lock import RunLock
+from femchute.sweep import read_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+CASE = ROOT / "cases" / "paper" / "coulomb-d25-coarse.toml"
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+
+
+def _rows(path: Path) -> int:
+    try:
+        return len(path.read_text().splitlines())
+    except OSError:
+        return 0
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _summary_status(d: Path):
+    try:
+        return json.loads((d / "summary.json").read_text())
+    except OSError:
+        return None
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)],
+                         ids=["SIGTERM", "SIGINT"])
+def test_a_signal_to_the_sweep_stops_its_workers_and_sweep_csv_agrees(tmp_path, sig, code):
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "femchute.cli", "sweep", str(CASE), "--vary",
+         "basal.friction_angle_deg=20,25,30", "--workers", "2", "--out", str(out),
+         "--set", "discretisation.solver='superlu'"],
+        env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    running = [out / "friction_angle_deg-20", out / "friction_angle_deg-25"]
+    try:
+        deadline = time.time() + 120
+        while min(_rows(d / "timeseries.csv") for d in running) < 4 and \
+                time.time() < deadline:
+            time.sleep(0.05)           # both workers are in their time loops
+        workers = _children(proc.pid)
+        assert workers
+        t0 = time.time()
+        proc.send_signal(sig)          # to the sweep only, not to its process group
+        _, err = proc.communicate(timeout=60)
+        took = time.time() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == code, err
+    assert took < 20, took
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    deadline = time.time() + 10
+    while any(_alive(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not [w for w in workers if _alive(w)]
+    assert not (out / "sweep.lock").exists()
+    for d in running:
+        summary = _summary_status(d)
+        assert summary["status"] == "interrupted", summary["message"]
+        assert (d / "checkpoint.npz").is_file() and not (d / "run.lock").exists()
+        RunLock(d).acquire().release()             # the lock was released
+    # every row says what its directory holds; the third variant never started
+    for row in read_sweep(out / "sweep.csv"):
+        d = out / row["variant"]
+        summary = _summary_status(d)
+        if summary is None:
+            assert row["status"] == "not started"
+        else:
+            assert row["status"] == summary["status"]
+            assert row["t_end"] == summary["t_end"]
+    assert read_sweep(out / "sweep.csv")[2]["status"] == "not started"
