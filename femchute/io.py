@@ -284,6 +284,13 @@ class FieldWriter:
 
     ``keep``: continue the files of a run (``--resume``) after its first ``keep`` steps, which
     stay untouched; later ones are dropped from the .xdmf (their slots are written again).
+
+    The writer opens fields.h5 without HDF5's file lock (``locking=False``): a reader (meshio,
+    ParaView, ``femchute plot``) may open it while the run writes, with its own shared lock,
+    and a reader that holds it open never makes ``--resume`` refuse.  That is safe because the
+    structure never changes while the file is written into and the .xdmf lists only steps
+    that were flushed; a file grown beyond its slots replaces the old one by a rename (a
+    reader keeps the old file it opened).
     """
 
     H5 = "fields.h5"
@@ -318,7 +325,7 @@ class FieldWriter:
         import h5py
         try:
             check_regular(self.h5_path)
-            self._h5 = h5py.File(self.h5_path, "r+", libver="earliest")
+            self._h5 = h5py.File(self.h5_path, "r+", libver="earliest", locking=False)
             self.layout = [(n, c, tuple(shape), d) for n, c, shape, d in
                            json.loads(self._h5.attrs["femchute_layout"])]
             self.slots = int(self._h5.attrs["femchute_slots"])
@@ -343,7 +350,7 @@ class FieldWriter:
         """The run id a fields.h5 was written with (None: none, or not readable)."""
         import h5py
         try:
-            with h5py.File(h5_path, "r") as f:
+            with h5py.File(h5_path, "r", locking=False) as f:
                 value = f.attrs.get("femchute_run_id")
         except (OSError, KeyError, ValueError):
             return None
@@ -362,7 +369,7 @@ class FieldWriter:
         tmp.unlink(missing_ok=True)          # (a link planted there is removed, not followed)
         try:
             # "x": created exclusively (O_EXCL), so a link planted meanwhile is never followed
-            with h5py.File(tmp, "x", libver="earliest") as f:
+            with h5py.File(tmp, "x", libver="earliest", locking=False) as f:
                 f.attrs["femchute_layout"] = json.dumps([[n, c, list(shape), d] for n, c, shape, d
                                                          in self.layout])
                 f.attrs["femchute_slots"] = slots
@@ -382,7 +389,7 @@ class FieldWriter:
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
-        self._h5 = h5py.File(self.h5_path, "r+", libver="earliest")
+        self._h5 = h5py.File(self.h5_path, "r+", libver="earliest", locking=False)
         self.slots = slots
 
     def write(self, t: float, point_data: dict, cell_data: dict) -> None:
