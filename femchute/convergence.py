@@ -225,6 +225,10 @@ def run_levels(case_path, levels, ratio, out_dir, overrides=None, workers=1, str
     return dirs
 
 
+class LevelNotFinished(RuntimeError):
+    """A level of a convergence study did not finish: nothing is analysed (exit code 1)."""
+
+
 def analyse_levels(dirs, formal_order=1.0, average_from=None) -> tuple[list[dict], list[dict]]:
     """(levels rows, convergence rows) from the level directories [(dir, nx, nz)]; with
     ``average_from`` (s) of the profiles averaged over t ≥ average_from instead of the final
@@ -235,12 +239,27 @@ def analyse_levels(dirs, formal_order=1.0, average_from=None) -> tuple[list[dict
     L = runs[0].case.geometry.length
     levels, profs = [], []
     for k, (run, (d, nx, nz)) in enumerate(zip(runs, dirs)):
+        if run.status != "finished":
+            raise LevelNotFinished(
+                f"level {k} ({d}) did not finish (summary.json status {run.status!r}"
+                + (f": {' '.join(str(run.summary.get('message', '')).split())[:160]}"
+                   if run.status is not None else "") + "); nothing analysed (a level cut "
+                "short is not compared with the others)")
+        t_end, end = run.summary.get("t_end"), run.case.time.end
+        stopped = (run.summary.get("details") or {}).get("stopped_by") == "kinetic_energy"
+        if not stopped and not (isinstance(t_end, (int, float)) and
+                                abs(t_end - end) <= 1e-9 * max(1.0, abs(end))):
+            raise LevelNotFinished(f"level {k} ({d}) ends at t_end = {t_end!r} s "
+                                   f"(summary.json), not at its time.end = {end:g} s; nothing "
+                                   "analysed (a level cut short is not compared with the "
+                                   "others)")
         try:
             s = run_scalars(run, average_from)
             profs.append(run.rows_at("profiles") if average_from is None
                          else time_averaged_profile(run.profiles, average_from))
         except ValueError as exc:
-            raise CaseError(f"--average-from: level {k} ({d}): {exc}") from None
+            what = "--average-from: " if average_from is not None else ""
+            raise CaseError(f"{what}level {k} ({d}): {exc}") from None
         levels.append({"level": k, "nx": nx, "nz": nz, "dx": L / nx, **s,
                        **station_scalars(profs[-1], L)})
         if average_from is not None:
@@ -400,9 +419,12 @@ def _main(args) -> int:
                             args.formal_order, average_from=args.average_from,
                             allow=args.yes)
     except KeyboardInterrupt:
-        print(f"\nfemchute converge: interrupted; finished levels are kept in {out}",
+        print(f"femchute converge: interrupted; finished levels are kept in {out}",
               file=sys.stderr)
         return 130
+    except LevelNotFinished as exc:
+        print(f"femchute converge: error: {exc}", file=sys.stderr)
+        return 1
     print(f"{'quantity':18s} " + " ".join(f"{'L' + str(r['level']):>11s}" for r in lv)
           + f" {'p':>7s} {'GCI_rel':>9s}  convergence")
     for r in rows:

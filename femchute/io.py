@@ -247,12 +247,53 @@ def _fmt(v: float) -> str:
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:
-    """Read one of the run's CSV tables into a dict of column arrays."""
-    with open(path) as fh:
-        rows = list(csv.reader(fh))
+    """Read one of the run's CSV tables into a dict of column arrays (a header line of
+    column names, then rows of numbers; no rows is a table without rows).  A file that is not
+    such a table — empty, not UTF-8, a row with another number of fields or a field that is
+    not a number, a last line without its newline (cut short) — is a
+    :class:`RunDirectoryError` naming the file and the line; a missing one a
+    FileNotFoundError."""
+    path = Path(path)
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RunDirectoryError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
+                                f"at offset {exc.start}): a damaged table") from None
+    if not text.strip():
+        raise RunDirectoryError(f"{path}: empty (no header line): a damaged table")
+    if not text.endswith("\n"):
+        raise RunDirectoryError(f"{path}: its last line (line {text.count(chr(10)) + 1}) does "
+                                "not end: the table was cut short")
+    try:
+        rows = list(csv.reader(io.StringIO(text)))
+    except csv.Error as exc:
+        raise RunDirectoryError(f"{path}: not a CSV table ({exc})") from None
     header, body = rows[0], rows[1:]
-    arr = np.array(body, dtype=float).reshape(len(body), len(header))
+    if not header or any(not c.strip() or _is_number(c) for c in header) or \
+            len(set(header)) != len(header):
+        raise RunDirectoryError(f"{path}: line 1 is not a header of column names: a damaged "
+                                "table")
+    arr = np.empty((len(body), len(header)))
+    for i, row in enumerate(body):
+        if len(row) != len(header):
+            raise RunDirectoryError(f"{path}: line {i + 2} has {len(row)} fields, the header "
+                                    f"{len(header)}: a damaged or cut table")
+        try:
+            arr[i] = [float(v) for v in row]
+        except ValueError:
+            bad = next(v for v in row if not _is_number(v))
+            raise RunDirectoryError(f"{path}: line {i + 2}: {bad[:40]!r} is not a number: a "
+                                    "damaged table") from None
     return {c: arr[:, j] for j, c in enumerate(header)}
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def write_json(path: str | Path, obj: dict) -> None:
@@ -603,25 +644,61 @@ class RunDirectory:
     @functools.cached_property
     def profiles(self) -> dict[str, np.ndarray]:
         """profiles.csv as column arrays."""
-        return read_csv(self.file(RUN_TABLES["profiles"]))
+        return self._table("profiles")
 
     @functools.cached_property
     def stations(self) -> dict[str, np.ndarray]:
         """stations.csv as column arrays."""
-        return read_csv(self.file(RUN_TABLES["stations"]))
+        return self._table("stations")
 
     @functools.cached_property
     def timeseries(self) -> dict[str, np.ndarray]:
         """timeseries.csv as column arrays."""
-        return read_csv(self.file(RUN_TABLES["timeseries"]))
+        return self._table("timeseries")
+
+    def _table(self, name: str) -> dict[str, np.ndarray]:
+        """A table (:func:`read_csv`); a :class:`RunDirectoryError` when it has no ``t``
+        column, or when the run finished (summary.json) and the table does not reach its
+        ``t_end`` (cut short at a line: its last rows are missing)."""
+        path = self.file(RUN_TABLES[name])
+        data = read_csv(path)
+        if "t" not in data:
+            raise RunDirectoryError(f"{path}: no column t: not a table of a run")
+        t_end = self._finished_end()
+        if t_end is not None and not len(data["t"]) and name != "stations":
+            raise RunDirectoryError(f"{path}: no rows below its header, its finished run "
+                                    f"ends at t_end = {t_end:.6g} s (summary.json): the table "
+                                    "was cut short")
+        if t_end is not None and len(data["t"]) and \
+                abs(data["t"][-1] - t_end) > 1e-9 * max(1.0, abs(t_end)):
+            raise RunDirectoryError(f"{path}: ends at t = {data['t'][-1]:.6g} s, its finished "
+                                    f"run at t_end = {t_end:.6g} s (summary.json): the table "
+                                    "was cut short")
+        return data
+
+    def _finished_end(self) -> float | None:
+        """t_end of summary.json when it says the run finished (else None)."""
+        try:
+            summary = self.summary
+        except (RunDirectoryError, OSError):
+            return None
+        if not isinstance(summary, dict):
+            return None
+        t_end = summary.get("t_end")
+        if summary.get("status") != "finished" or not isinstance(t_end, (int, float)) or \
+                isinstance(t_end, bool):
+            return None
+        return float(t_end)
 
     def rows_at(self, table: str, time: float | None = None) -> dict[str, np.ndarray]:
         """The rows of ``table`` ("profiles" or "stations") at the output time nearest
-        ``time`` (s; default the last); ValueError if the table has no rows."""
+        ``time`` (s; default the last); a :class:`RunDirectoryError` if the table has no
+        rows (a run writes those of t = 0 first)."""
         data = getattr(self, table)
         times = np.unique(data["t"])
         if len(times) == 0:
-            raise ValueError(f"{self.path / RUN_TABLES[table]}: no output times")
+            raise RunDirectoryError(f"{self.path / RUN_TABLES[table]}: no output times (no "
+                                    "rows below its header): a damaged table")
         t = times[-1] if time is None else times[np.argmin(np.abs(times - time))]
         sel = data["t"] == t
         return {k: v[sel] for k, v in data.items()}

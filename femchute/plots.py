@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .grading import is_graded
-from .io import RunDirectory, RunDirectoryError, _new_file_mode
+from .io import NotARunError, RunDirectory, RunDirectoryError, _new_file_mode
 from .scales import H_REF, Scales, froude_number, time_scale, velocity_scale
 
 
@@ -96,11 +96,36 @@ class Run(RunDirectory):
     @functools.cached_property
     def _fields(self):
         """(the vertex grid, list of (t, point data, cell data)) of fields.xdmf, all steps."""
-        import meshio
-        with meshio.xdmf.TimeSeriesReader(str(self.fields_path)) as r:
+        with self._reading_fields() as r:
             grid = _Grid(*r.read_points_cells())
             steps = [_raw_step(*r.read_data(k)) for k in range(r.num_steps)]
         return grid, steps
+
+    @contextlib.contextmanager
+    def _reading_fields(self):
+        """meshio's TimeSeriesReader of fields.xdmf; a file that cannot be read (a damaged
+        or cut .xdmf, a fields.h5 that is not HDF5 or lacks a listed step) is a one-line
+        :class:`RunDirectoryError` naming it; a missing one a FileNotFoundError."""
+        import xml.etree.ElementTree as ET
+
+        import meshio
+        h5 = self.fields_path.with_suffix(".h5")
+        for path in (self.fields_path, h5):
+            if not path.is_file():
+                raise NotARunError(f"{path}: missing (no such file in the run directory)")
+        try:
+            with meshio.xdmf.TimeSeriesReader(str(self.fields_path)) as r:
+                yield r
+        except ET.ParseError as exc:
+            raise RunDirectoryError(f"{self.fields_path}: not a readable XDMF file ({exc}): "
+                                    "damaged or cut short") from None
+        except (OSError, KeyError, ValueError, IndexError, TypeError, AttributeError,
+                meshio.ReadError) as exc:
+            text = " ".join(str(exc).split())[:160]
+            name = h5 if isinstance(exc, OSError) or "h5" in text.lower() else \
+                f"{self.fields_path} (with {h5.name})"
+            raise RunDirectoryError(f"{name}: cannot read the fields ({type(exc).__name__}: "
+                                    f"{text}): damaged or cut short") from None
 
     @property
     def field_times(self) -> np.ndarray:
@@ -123,16 +148,14 @@ class Run(RunDirectory):
         """The number of output times in fields.xdmf (0 without fields)."""
         if not self.has_fields:
             return 0
-        import meshio
-        with meshio.xdmf.TimeSeriesReader(str(self.fields_path)) as r:
+        with self._reading_fields() as r:
             return r.num_steps
 
     def field_steps(self):
         """Every output time of fields.xdmf in turn, ``(t, X, Z, F, fluid)`` as :meth:`field`,
         read one step at a time through meshio's XDMF TimeSeriesReader (memory holds one
         step; for the animation)."""
-        import meshio
-        with meshio.xdmf.TimeSeriesReader(str(self.fields_path)) as r:
+        with self._reading_fields() as r:
             grid = _Grid(*r.read_points_cells())
             for k in range(r.num_steps):
                 yield grid.step(self, *_raw_step(*r.read_data(k)))
@@ -943,12 +966,12 @@ def _error(msg: str) -> int:
 def _main(args) -> int:
     try:
         runs = [Run(d) for d in args.runs]
-    except RunDirectoryError as exc:
-        return _error(str(exc))
-    if args.animate:
-        return _animate_main(runs, args.out, args.fps)
-    times = tuple(float(t) for t in args.snapshot_times.split(",") if t.strip())
-    plot_all(runs, args.out or "figures", args.time, times)
+        if args.animate:
+            return _animate_main(runs, args.out, args.fps)
+        times = tuple(float(t) for t in args.snapshot_times.split(",") if t.strip())
+        plot_all(runs, args.out or "figures", args.time, times)
+    except RunDirectoryError as exc:        # (a damaged run file: one line naming it)
+        return _error(" ".join(str(exc).split()))
     return 0
 
 
