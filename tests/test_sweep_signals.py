@@ -55,11 +55,14 @@ def _summary_status(d: Path):
         return None
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)],
-                         ids=["SIGTERM", "SIGINT"])
-def test_a_signal_to_the_sweep_stops_its_workers_and_sweep_csv_agrees(tmp_path, sig, code):
-    out = tmp_path / "sweep"
+@pytest.fixture(scope="module", params=[(signal.SIGTERM, 143), (signal.SIGINT, 130)],
+                ids=["SIGTERM", "SIGINT"])
+def stopped(request, tmp_path_factory):
+    """A sweep of three variants on two workers, signalled once both run their loops."""
+    if not sys.platform.startswith("linux"):
+        pytest.skip("reads /proc")
+    sig, code = request.param
+    out = tmp_path_factory.mktemp("sweep") / "sweep"
     proc = subprocess.Popen(
         [sys.executable, "-m", "femchute.cli", "sweep", str(CASE), "--vary",
          "basal.friction_angle_deg=20,25,30", "--workers", "2", "--out", str(out),
@@ -75,33 +78,46 @@ def test_a_signal_to_the_sweep_stops_its_workers_and_sweep_csv_agrees(tmp_path, 
         assert workers
         t0 = time.time()
         proc.send_signal(sig)          # to the sweep only, not to its process group
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=90)
         took = time.time() - t0
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == code, err
-    assert took < 20, took
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1 and "Traceback" not in err, err
     deadline = time.time() + 10
     while any(_alive(w) for w in workers) and time.time() < deadline:
         time.sleep(0.1)
-    assert not [w for w in workers if _alive(w)]
-    assert not (out / "sweep.lock").exists()
-    for d in running:
+    return dict(out=out, code=code, rc=proc.returncode, err=err, took=took, workers=workers,
+                running=running)
+
+
+def test_a_signal_to_the_sweep_ends_it_within_seconds_with_its_code(stopped):
+    assert stopped["rc"] == stopped["code"], stopped["err"]
+    assert stopped["took"] < 20, stopped["took"]
+    err = stopped["err"]
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+
+
+def test_a_signal_to_the_sweep_stops_its_workers_with_their_checkpoints(stopped):
+    assert not [w for w in stopped["workers"] if _alive(w)]
+    assert not (stopped["out"] / "sweep.lock").exists()
+    for d in stopped["running"]:
         summary = _summary_status(d)
         assert summary["status"] == "interrupted", summary["message"]
         assert (d / "checkpoint.npz").is_file() and not (d / "run.lock").exists()
         RunLock(d).acquire().release()             # the lock was released
-    # every row says what its directory holds; the third variant never started
-    for row in read_sweep(out / "sweep.csv"):
-        d = out / row["variant"]
-        summary = _summary_status(d)
+    assert not (stopped["out"] / "friction_angle_deg-30").exists()   # never started
+
+
+def test_sweep_csv_of_a_stopped_sweep_says_what_each_directory_holds(stopped):
+    rows = read_sweep(stopped["out"] / "sweep.csv")
+    assert [r["variant"] for r in rows] == ["friction_angle_deg-20", "friction_angle_deg-25",
+                                            "friction_angle_deg-30"]
+    for row in rows:
+        summary = _summary_status(stopped["out"] / row["variant"])
         if summary is None:
             assert row["status"] == "not started"
         else:
             assert row["status"] == summary["status"]
             assert row["t_end"] == summary["t_end"]
-    assert read_sweep(out / "sweep.csv")[2]["status"] == "not started"
