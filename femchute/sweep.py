@@ -317,12 +317,14 @@ def _worker_start(parent: int) -> None:
 
 def run_variant(case_path: str, overrides: list[str], out_dir: str, name: str) -> dict:
     """Run one variant (in a worker process) unless its directory holds a finished run;
-    returns its scalar results plus ``skipped``, ``message`` and ``dir``.  A worker the
-    sweep stopped (:func:`_worker_signal`) starts none ("not started"); one stopped while
-    it runs returns status "interrupted" (the run wrote its checkpoint)."""
+    returns its scalar results plus ``skipped``, ``message`` and ``dir``.  In a local pool's
+    worker (:func:`_worker_start`): a worker the sweep stopped starts none ("not started"),
+    one stopped while it runs returns status "interrupted" (the run wrote its checkpoint);
+    elsewhere Ctrl-C propagates (KeyboardInterrupt)."""
+    if not _WORKER_STOP["worker"]:          # (in the caller's process: converge, Dask)
+        return _run_variant(case_path, overrides, out_dir, name)
     from .loop import last_signal
-    if _WORKER_STOP["signum"] is not None or \
-            (_WORKER_STOP["worker"] and last_signal.get() is not None):
+    if _WORKER_STOP["signum"] is not None or last_signal.get() is not None:
         return {"status": "not started", "message": "the sweep was stopped",
                 "dir": str(out_dir), "skipped": False}
     _WORKER_STOP["armed"] = True

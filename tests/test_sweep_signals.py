@@ -121,3 +121,27 @@ def test_sweep_csv_of_a_stopped_sweep_says_what_each_directory_holds(stopped):
         else:
             assert row["status"] == summary["status"]
             assert row["t_end"] == summary["t_end"]
+
+
+def test_a_signal_to_converge_stops_its_level_and_runs_no_other(tmp_path):
+    """converge runs its levels in its own process: SIGTERM stops the level after its step
+    (checkpoint written), no later level starts, exit code 143."""
+    out = tmp_path / "conv"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "femchute.cli", "converge", str(CASE), "--levels", "2",
+         "--out", str(out), "--set", "discretisation.solver='superlu'"],
+        env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 120
+        while _rows(out / "level-0" / "timeseries.csv") < 4 and time.time() < deadline:
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 143, err
+    assert _summary_status(out / "level-0")["status"] == "interrupted"
+    assert (out / "level-0" / "checkpoint.npz").is_file()
+    assert not (out / "level-1").exists() and not (out / "converge.lock").exists()
