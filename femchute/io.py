@@ -326,12 +326,12 @@ class FieldWriter:
     ``keep``: continue the files of a run (``--resume``) after its first ``keep`` steps, which
     stay untouched; later ones are dropped from the .xdmf (their slots are written again).
 
-    The writer opens fields.h5 without HDF5's file lock (``locking=False``): a reader (meshio,
-    ParaView, ``femchute plot``) may open it while the run writes, with its own shared lock,
-    and a reader that holds it open never makes ``--resume`` refuse.  That is safe because the
-    structure never changes while the file is written into and the .xdmf lists only steps
-    that were flushed; a file grown beyond its slots replaces the old one by a rename (a
-    reader keeps the old file it opened).
+    The writer holds no HDF5 file lock on fields.h5 (:func:`_open_h5_unlocked`): a reader
+    (meshio, ParaView, ``femchute plot``) may open it while the run writes, with its own
+    shared lock, and a reader that holds it open never makes ``--resume`` refuse.  That is
+    safe because the structure never changes while the file is written into and the .xdmf
+    lists only steps that were flushed; a file grown beyond its slots replaces the old one
+    by a rename (a reader keeps the old file it opened).
     """
 
     H5 = "fields.h5"
@@ -363,10 +363,9 @@ class FieldWriter:
         return len(self.times)
 
     def _continue(self, keep: int) -> None:
-        import h5py
         try:
             check_regular(self.h5_path)
-            self._h5 = h5py.File(self.h5_path, "r+", libver="earliest", locking=False)
+            self._h5 = _open_h5_unlocked(self.h5_path, "r+")
             self.layout = [(n, c, tuple(shape), d) for n, c, shape, d in
                            json.loads(self._h5.attrs["femchute_layout"])]
             self.slots = int(self._h5.attrs["femchute_slots"])
@@ -391,7 +390,7 @@ class FieldWriter:
         """The run id a fields.h5 was written with (None: none, or not readable)."""
         import h5py
         try:
-            with h5py.File(h5_path, "r", locking=False) as f:
+            with h5py.File(h5_path, "r") as f:
                 value = f.attrs.get("femchute_run_id")
         except (OSError, KeyError, ValueError):
             return None
@@ -405,12 +404,11 @@ class FieldWriter:
     def _build(self, slots: int) -> None:
         """Write fields.h5 with ``slots`` step slots (the steps so far copied) through a
         temporary file renamed over the old one."""
-        import h5py
         tmp = self.dir / f".{self.H5}.{os.getpid()}.tmp"
         tmp.unlink(missing_ok=True)          # (a link planted there is removed, not followed)
         try:
             # "x": created exclusively (O_EXCL), so a link planted meanwhile is never followed
-            with h5py.File(tmp, "x", libver="earliest", locking=False) as f:
+            with _open_h5_unlocked(tmp, "x") as f:
                 f.attrs["femchute_layout"] = json.dumps([[n, c, list(shape), d] for n, c, shape, d
                                                          in self.layout])
                 f.attrs["femchute_slots"] = slots
@@ -430,7 +428,7 @@ class FieldWriter:
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
-        self._h5 = h5py.File(self.h5_path, "r+", libver="earliest", locking=False)
+        self._h5 = _open_h5_unlocked(self.h5_path, "r+")
         self.slots = slots
 
     def write(self, t: float, point_data: dict, cell_data: dict) -> None:
@@ -492,6 +490,28 @@ class FieldWriter:
         if self._h5 is not None:
             self._h5.close()
             self._h5 = None
+
+
+def _open_h5_unlocked(path: Path, mode: str):
+    """An HDF5 file opened for writing (meshio's libver "earliest") that holds no file lock
+    while it stays open: HDF5 takes its exclusive lock on opening and it is released at once
+    (readers in other processes take their shared locks; one in this process opens it with
+    the same flags, as before); when a reader holds the file (the exclusive lock cannot be
+    taken) it is opened without locking."""
+    import fcntl
+
+    import h5py
+    try:
+        f = h5py.File(path, mode, libver="earliest")
+    except OSError as exc:
+        if not isinstance(exc, BlockingIOError) and "lock" not in str(exc):
+            raise
+        return h5py.File(path, mode, libver="earliest", locking=False)
+    try:
+        fcntl.flock(f.id.get_vfd_handle(), fcntl.LOCK_UN)
+    except (OSError, ValueError, TypeError, AttributeError):
+        pass
+    return f
 
 
 def _allocate(f, name: str, shape: tuple, dtype: str):
