@@ -21,6 +21,7 @@ import numpy as np
 from . import __version__
 from .basal import make_bed_law
 from .cases import Case, CaseError, start_from_rest_of
+from .cutcell import FluidRegion
 from .diagnostics import Diagnostics
 from .discretisation import get_scheme
 from .io import TIMESERIES_COLUMNS, make_summary
@@ -108,8 +109,8 @@ class Simulation:
             start_viscosity=(self.viscosity_of.viscosity
                              if start_from_rest_of(case) == "newtonian" else None)))
         self.region = (self.surface.fluid_cells() if not self.surface.moves_material
-                       else np.zeros(0, dtype=np.int64))
-        self.active_cells = np.asarray(self.region)
+                       else FluidRegion.whole(np.zeros(0, dtype=np.int64)))
+        self.active_cells = self.region.cells
         self.active_dofs = 0
         self.t = 0.0
         self.steps = 0
@@ -254,7 +255,7 @@ class Simulation:
            (:meth:`check_finite`, a callback after the step) stops the run.
         """
         self.region = self.surface.fluid_cells()
-        self.active_cells = np.asarray(getattr(self.region, "cells", self.region))
+        self.active_cells = self.region.cells
         self.step_courant = None
         if len(self.active_cells):
             dt = self._solve_step(dt)
@@ -303,8 +304,8 @@ class Simulation:
             self.courant_retries += 1
             dt = shorter
         self.step_courant = courant
-        self.active_set_cycles += bool(getattr(self.bed, "cycled", False))
-        if getattr(self.bed, "limited", False):
+        self.active_set_cycles += bool(self.bed.cycled)
+        if self.bed.limited:
             note = (f"step {self.steps + 1} at t = {self.t:.6g} s: the stick active set found "
                     f"no fixed point in basal.active_set_iterations = "
                     f"{self.bed.max_iterations} sweeps; ended with the safe state of its "
@@ -391,7 +392,7 @@ class Simulation:
         fluid = np.zeros(self.disc.ncells)
         fluid[self.active_cells] = 1.0
         fraction = fluid.copy()
-        cut = getattr(self.region, "cut", None)
+        cut = self.region.cut
         if cut is not None:
             fraction[cut.cells] = cut.fraction
         point = self.disc.vertex_fields(self.x, self.viscosity_of)
@@ -416,7 +417,7 @@ class Simulation:
         if self.active_set_cycles:
             extra["details"] = dict(extra.get("details", {}),
                                     active_set_cycles=self.active_set_cycles)
-        if hasattr(self.bed, "unconverged_steps"):
+        if self.bed.max_iterations:                  # a law with an active set (BedLaw)
             extra["active_set_unconverged_steps"] = self.bed.unconverged_steps
         return make_summary(
             status=status, message=message, solver="femchute-fem", scheme=self.disc.name,
@@ -458,7 +459,7 @@ class Simulation:
         self.dt_last, self.dt_range = st["dt_last"], list(st["dt_range"])
         self.x = st["x"].copy()
         self.active_cells = st["active_cells"].copy()
-        self.region = self.active_cells         # the next step recomputes the cut cells
+        self.region = FluidRegion.whole(self.active_cells)  # the next step recomputes the cuts
         self.active_dofs = st["active_dofs"]
         self.timings = dict(st["timings"])
         self.bed.load_state(st["bed"])
