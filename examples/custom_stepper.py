@@ -25,10 +25,11 @@ R(z) = 2/(1 + z/2)² − 1/(1 + z), z = λΔt, = e^{−z} + O(z³), and R → 0 
    20 steps.  The error u_s − u is a sum of the film's decay modes sin((2k − 1)πz/2h)
    with coefficients 32 U/((2k − 1)³π³) (U the steady surface speed), and each mode is
    multiplied by R(z_k) per step, z_k = (2k − 1)² ν (π/2h)² Δt.  At the surface, after N
-   steps, (U − u(h))/U = (32/π³) R(z_1)^N: mode 2 is below 1e-40 of it (R(z_2) = 0.009),
-   the Q2 eigenvalue of mode 1 is within ~1e-5 of ν (π/2h)², the steady film lies in the
-   Q2–Q1 space.  The check is that ratio within 1 %, which tells R apart from the exact
-   e^{−z} (ratio 0.81) and from backward Euler (ratio 5.1).  Run:
+   steps, (U − u(h))/U = (32/π³) R(z_1)^N: mode 2 is below 1e-40 of it (R(z_2) = 0.009);
+   the Q2 eigenvalue of mode 1 exceeds ν (π/2h)² by about (k Δz)⁴/720 = 2e-6 (quadratic
+   elements, k = π/2h, Δz = h/8), which lowers R(z_1)^N by about N z_1 · 2e-6 = 2e-5; the
+   steady film lies in the Q2–Q1 space.  The check is that ratio within 1 %, which tells R
+   apart from the exact e^{−z} (ratio 0.81) and from backward Euler (ratio 5.1).  Run:
 
     python examples/custom_stepper.py
 """
@@ -75,7 +76,11 @@ class ExtrapolatedEuler(Stepper):
 
         if not math.isfinite(dt):      # the steady problem: one solve, as backward Euler
             return euler(x_old, dt), info
+        # the bed law's state (stick/slip, for laws that have one) as the step found it, so
+        # that the half steps start from it too; they leave the law as the step leaves it
+        bed_state = problem.bed.state()
         whole = euler(x_old, dt)
+        problem.bed.load_state(bed_state)
         halves = euler(euler(x_old, dt / 2), dt / 2)
         return 2.0 * halves - whole, info
     # no history: reset(), state() and load_state() of the base class are right as they are
