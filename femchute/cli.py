@@ -224,10 +224,11 @@ class _SignalSeen:
         self.signum: int | None = None
 
     def __call__(self, signum, frame):
-        from .loop import last_signal
         self.seen = True
         self.signum = signum
-        last_signal.set(signum)         # (the exit code of a command that catches it: 143)
+        loop = sys.modules.get(f"{__package__}.loop")   # never import in a signal handler
+        if loop is not None and hasattr(loop, "last_signal"):  # (a half-imported loop)
+            loop.last_signal.set(signum)    # (the exit code of a command that catches it: 143)
         raise KeyboardInterrupt
 
 
@@ -265,12 +266,12 @@ def main(argv: list[str] | None = None) -> int:
     interrupt, the traceback too with ``--debug``."""
     global _DEBUG
     import signal
-    from .loop import last_signal
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = _DEBUG = "--debug" in argv
     with signals_as_interrupts() as seen:
-        last_signal.clear()
         try:
+            from .loop import last_signal     # inside: a Ctrl-C during the import is caught
+            last_signal.clear()
             code = _main(argv)
         except KeyboardInterrupt:
             if debug:

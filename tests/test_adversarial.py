@@ -500,7 +500,13 @@ def test_every_file_of_a_run_gets_the_same_permissions(tmp_path):
 # ---------------------------------------------------------------------------- signals
 @pytest.mark.parametrize("delay", [0.2, 0.35, 0.5])
 def test_ctrl_c_in_the_first_half_second_exits_130_in_one_line(tmp_path, delay):
-    proc = femchute("run", *LAYER_ARGS, "--out", tmp_path / "run")
+    """Ctrl-C during femchute's start-up (its imports, the case, the first step), counted from
+    the moment the interpreter runs user code: a signal inside Python's own start-up (site
+    imports) is Python's, and on a loaded machine that alone took longer than 0.2 s."""
+    up = tmp_path / "interpreter-up"
+    proc = femchute("run", *LAYER_ARGS, "--out", tmp_path / "run",
+                    hook=f"open({str(up)!r}, 'w').close()")
+    wait_for(up.exists)
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     code, err = finish(proc)
