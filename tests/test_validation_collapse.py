@@ -2,6 +2,7 @@
 numbers the peer's own run reported (fronts where h falls below 0.01 H0 and the profile errors
 against the contact-dynamics profiles), so a femchute run is measured exactly as the peer was."""
 import importlib.util
+import math
 from pathlib import Path
 
 import numpy as np
@@ -55,3 +56,36 @@ def test_every_shipped_peer_variant_has_the_compared_times(variant):
             x, h = dcm.at_time(prof, k)
             # and kept by its VOF advection (its own run: within 1e-4)
             assert np.sum(h) * (x[1] - x[0]) == pytest.approx(area, rel=1e-3)
+
+
+spec_ar = importlib.util.spec_from_file_location(
+    "aspect_ratio", ROOT / "cases" / "studies" / "aspect_ratio.py")
+aspect = importlib.util.module_from_spec(spec_ar)
+spec_ar.loader.exec_module(aspect)
+
+
+def test_the_aspect_ratio_study_takes_the_dcm_grains_and_whole_cells():
+    """H0/d is the DCM's at its three columns and log-linear between; each variant's domain is
+    a whole number of cells of H0/25.6 and its floor is d sqrt(g d)."""
+    for a, n in aspect.DCM_H0_OVER_D.items():
+        assert aspect.h0_over_d(a) == pytest.approx(n, rel=1e-12)
+    mid = math.sqrt(0.5 * 1.42)                         # the geometric mean of 0.5 and 1.42
+    assert aspect.h0_over_d(mid) == pytest.approx(math.sqrt(30.0 * 65.0), rel=1e-12)
+    for a in aspect.ASPECTS:
+        sets = dict(o.split("=") for o in aspect.overrides(a))
+        d, nx = float(sets["material.grain_diameter"]), int(sets["mesh.nx"])
+        assert float(sets["geometry.length"]) == pytest.approx(nx * aspect.CELL, rel=1e-9)
+        assert float(sets["material.viscosity"]) == pytest.approx(d * math.sqrt(9.81 * d),
+                                                                  rel=1e-9)
+        # the domain holds the deposit of the authors' continuum runs, run-out about 2.2 a
+        assert nx * aspect.CELL > (1.0 + 2.2 * a) * aspect.H0 / a
+
+
+def test_the_stop_time_is_that_of_the_criterion_for_every_larger_threshold():
+    """The rule of time.stop_kinetic_energy on a per-step series: the first output time whose
+    interval stayed below f × the running peak at every step."""
+    t = np.arange(1, 41) * 0.025                        # 4 steps per output interval of 0.1
+    energy = np.where(t <= 0.3, 1.0, 10.0 ** (-(t - 0.3) / 0.1))   # peak 1, a decade per 0.1
+    assert aspect.stop_time(t, energy, 0.1, 1e-2) == pytest.approx(0.6)   # (0.5, 0.6] < 1e-2
+    assert aspect.stop_time(t, energy, 0.1, 1e-3) == pytest.approx(0.7)
+    assert math.isnan(aspect.stop_time(t, energy, 0.1, 1e-12))
