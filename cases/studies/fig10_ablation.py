@@ -5,7 +5,7 @@
     python cases/studies/fig10_ablation.py report [--out runs/fig10] [--json FILE]
                                                   [--fd-mesh 32x8] [--fine-mesh 150x37]
 
-One command reproduces it (sequentially, one simulation at a time, about 1 h of CPU)::
+One command reproduces it (sequentially, one simulation at a time, about 30 min of CPU)::
 
     OMP_NUM_THREADS=1 python cases/studies/fig10_ablation.py run && \\
         python cases/studies/fig10_ablation.py report
@@ -19,9 +19,11 @@ case is checked first (femchute.estimate.check_work).  The sets:
 
     long     the default (cases/paper/coulomb-d25.toml: cut cells, stick model, exponential
              inflow) run on to t̂ = 3.5 (time.end = 35 output intervals = 1.11755 s); δ = 10…40°
-    check    the default exactly as the study runs it (to t̂ = 2.2), δ = 25° only: shows that the
-             long runs' output at t̂ = 2.2 is the default's final output (the report prints the
-             largest difference of the profiles), so rows 1, 3 and 4 come from the long runs
+    check    the default exactly as the study runs it (to t̂ = 2.2), δ = 25° only: the long
+             runs are the study's runs step for step up to t̂ = 2.1; their output nearest
+             t̂ = 2.2 lies one short step (5e-5 s) after the study's end, and the report prints
+             the largest profile difference there and both 𝓗/H (equal to 1e-6 at δ = 25°),
+             so rows 1, 3 and 4 come from the long runs
     uniform  inflow.profile = "uniform" (the same flux: u_in = inflow.mean_velocity)
     whole    discretisation.surface = "whole-cell" (the MAC staircase) with the stick model
     method   the paper's method, cases/paper/method/coulomb-d25.toml (whole cells + coulomb_model
@@ -29,7 +31,8 @@ case is checked first (femchute.estimate.check_work).  The sets:
     fd       the finite-difference MAC reference (verification.runner.run_fd) of the paper's
              method case on the mesh --fd-mesh (its viscous time-step bound makes the cost grow
              with the cells; 32 × 8 costs ~1.5 min of CPU a δ, 40 × 10 ~3.5 min)
-    fine     the default on the mesh --fine-mesh, δ = 15, 25, 35° only
+    fine     the default on the mesh --fine-mesh, δ = 15, 25, 35° only (a second mesh:
+             ``run --only fine --fine-mesh 200x50``, then ``report --fine-mesh 200x50``)
 
 ``report`` prints the table of 𝓗/H per δ (Markdown) and each row's fit 𝓗/H = a tanⁿδ + b
 (femchute.plots.fit_power_law, the code of run_studies.py's Fig. 10: scipy curve_fit from the
