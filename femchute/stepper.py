@@ -368,9 +368,9 @@ class BDF(Stepper):
     (the scheme of one order less, whose formula a step takes when the history holds fewer
     levels).  The stepper keeps its own history (the past levels and their steps); a step
     without a usable history (see :meth:`_history_usable`) takes the order-1 formula,
-    backward Euler, and a step below the stepper's order counts as a restart.  A BDF3 is one
-    new class: ``order = 3``, ``history_length = 2``, ``lower = BDF2`` and its
-    :meth:`formula`."""
+    backward Euler, and a step below the stepper's order counts as a restart.  A new order is
+    one new class (:class:`BDF3`: ``order = 3``, ``history_length = 2``, ``lower = BDF2`` and
+    its :meth:`formula`)."""
     #: the past levels uⁿ⁻¹, uⁿ⁻², … (and their steps) the formula needs: order − 1
     history_length: int = 0
     #: the scheme of one order less (None for order 1)
@@ -531,3 +531,46 @@ class BDF2(BDF):
         dts = (Δtₙ, Δtₙ₋₁)."""
         dt_eff, c_n, c_nm1, e_n, e_nm1 = _bdf2_coefficients(dts[0], dts[1])
         return dt_eff, (c_n, c_nm1), (e_n, e_nm1)
+
+
+def _lagrange_bdf(dts):
+    """(Δt_eff, c, e) of the variable-step BDF formula through len(dts) + 1 levels, from the
+    Lagrange polynomial through t_{n+1} = 0, t_n = −Δtₙ, t_{n−1} = −Δtₙ − Δtₙ₋₁, …: its
+    derivative at t_{n+1} gives Δt_eff and x_eff = c₀ uⁿ − c₁ uⁿ⁻¹ − …, the polynomial
+    through t_n, t_{n−1}, … at t_{n+1} the extrapolation u* = e₀ uⁿ − e₁ uⁿ⁻¹ − …."""
+    t = np.concatenate([[0.0], -np.cumsum(dts)])
+
+    def derivative_weight(j):
+        others = np.delete(t, j)
+        return (np.sum([np.prod(0.0 - np.delete(others, m)) for m in range(len(others))])
+                / np.prod(t[j] - others))
+
+    def extrapolation_weight(j):
+        others = np.delete(t[1:], j)
+        return np.prod(0.0 - others) / np.prod(t[1:][j] - others)
+
+    a = [derivative_weight(j) for j in range(len(t))]
+    w = [extrapolation_weight(j) for j in range(len(t) - 1)]
+    c = (-a[1] / a[0],) + tuple(a[j] / a[0] for j in range(2, len(t)))
+    e = (w[0],) + tuple(-wj for wj in w[1:])
+    return 1.0 / a[0], c, e
+
+
+@register_stepper
+class BDF3(BDF):
+    """Semi-implicit BDF3 (variable step): third order in time with a third-order history,
+    quadratically extrapolated lagged fields.
+
+    The BDF formula of order 3 from the Lagrange polynomial through four levels
+    (:func:`_lagrange_bdf`); it keeps two past levels and starts, as every order, with
+    backward Euler and then BDF2 while its history fills (so from rest the start's O(Δt²)
+    local error bounds the observed order by 2; from a third-order history it is 3)."""
+    name = "bdf3"
+    order = 3
+    history_length = 2
+    lower = BDF2
+
+    @staticmethod
+    def formula(dts):
+        """The variable-step BDF3 coefficients for dts = (Δtₙ, Δtₙ₋₁, Δtₙ₋₂)."""
+        return _lagrange_bdf(dts)

@@ -130,7 +130,7 @@ def test_cli_errors_are_one_line_without_traceback(args, message, tmp_path):
 UNKNOWN_NAMES = [
     ("discretisation.scheme", "no-such-pair", ""),
     ("time.scheme", "nope", ""),
-    ("time.scheme", "bdf3", " (did you mean 'bdf2'?)"),
+    ("time.scheme", "bdf-2", " (did you mean 'bdf2'?)"),
     ("discretisation.solver", "mumps", ""),
     ("basal.law", "manning", ""),
     ("basal.law", "colomb", " (did you mean 'coulomb'?)"),

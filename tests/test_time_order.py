@@ -26,7 +26,8 @@ import numpy as np
 import pytest
 
 from femchute.simulation import build
-from femchute.stepper import BDF, BDF2, BackwardEuler, _bdf2_coefficients, get_stepper, steppers
+from femchute.stepper import (BDF, BDF2, BDF3, BackwardEuler, _bdf2_coefficients,
+                              _lagrange_bdf, get_stepper, steppers)
 from conftest import layer_case
 
 H, T = 0.05, 0.05
@@ -34,6 +35,9 @@ NS = [5, 10, 20, 40]
 Z = np.linspace(0.0, H, 101)
 PTS = np.column_stack([np.full_like(Z, 0.0123), Z])
 STEPPERS = sorted(steppers())
+#: the steppers whose order is seen from rest: every BDF starts with backward Euler, whose
+#: O(Δt²) local error bounds the observed order by 2 (BDF3: test_bdf3_order_from_its_history)
+FROM_REST = [name for name in STEPPERS if get_stepper(name).order <= 2]
 
 
 def film(scheme, n, vary=False, viscosity=None, **sections):
@@ -60,13 +64,13 @@ def newtonian_reference():
     return film("bdf2", 640)[1]
 
 
-@pytest.mark.parametrize("name", STEPPERS)
+@pytest.mark.parametrize("name", FROM_REST)
 def test_declared_order_is_observed(name, newtonian_reference):
     slope, _, _ = observed(name, newtonian_reference)
     assert abs(slope - get_stepper(name).order) < 0.15
 
 
-@pytest.mark.parametrize("name", STEPPERS)
+@pytest.mark.parametrize("name", FROM_REST)
 def test_declared_order_with_variable_steps(name, newtonian_reference):
     """Steps varying by ±50 % (ratios ω from 0.35 to 2.9): the variable-step coefficients of
     _bdf2_coefficients keep BDF2's order (with the constant-step ones it would drop to 1)."""
@@ -93,7 +97,7 @@ def shear_thinning(s):
     return 0.01 * (1 + 3.0 / (1 + s / 10.0))
 
 
-@pytest.mark.parametrize("name", STEPPERS)
+@pytest.mark.parametrize("name", FROM_REST)
 def test_declared_order_with_extrapolated_nonlinear_viscosity(name, nonlinear_reference):
     """A shear-thinning viscosity ν_eff = ν (1 + 3/(1 + |D|/10 s⁻¹)) (4× contrast, like the
     regularised Bingham law decreasing in |D|, with a kink at |D| = 0) taken as in the chute:
@@ -184,47 +188,16 @@ def test_state_gives_an_identical_continuation(name):
     assert getattr(other.stepper, "restarts", 0) == getattr(sim.stepper, "restarts", 0)
 
 
-def lagrange_bdf(dts):
-    """(Δt_eff, c, e) of the variable-step BDF formula through len(dts) + 1 levels, from the
-    Lagrange polynomial through t_{n+1} = 0, t_n = −Δtₙ, …: its derivative at t_{n+1} for
-    x_eff and Δt_eff, the polynomial through t_n, t_{n−1}, … at t_{n+1} for u*."""
-    t = np.concatenate([[0.0], -np.cumsum(dts)])
-
-    def derivative_weight(j):
-        others = np.delete(t, j)
-        return (np.sum([np.prod(0.0 - np.delete(others, m)) for m in range(len(others))])
-                / np.prod(t[j] - others))
-
-    def extrapolation_weight(j):
-        others = np.delete(t[1:], j)
-        return np.prod(0.0 - others) / np.prod(t[1:][j] - others)
-
-    a = [derivative_weight(j) for j in range(len(t))]
-    w = [extrapolation_weight(j) for j in range(len(t) - 1)]
-    c = (-a[1] / a[0],) + tuple(a[j] / a[0] for j in range(2, len(t)))
-    e = (w[0],) + tuple(-wj for wj in w[1:])
-    return 1.0 / a[0], c, e
-
-
-class BDF3(BDF):
-    """A new order is one class: its order, history and formula, and the order below."""
-    name = "bdf3-test"
-    order = 3
-    history_length = 2
-    lower = BDF2
-    formula = staticmethod(lagrange_bdf)
-
-
 def test_a_new_bdf_order_is_one_class():
-    """BDF3 (not registered) from the class alone: its formula reduces to BDF2's through
+    """BDF3 (registered as "bdf3") from the class alone: its formula reduces to BDF2's through
     three levels, its derivative is exact for cubics and its extrapolation for quadratics on a
     variable grid; its steps go backward Euler -> BDF2 -> BDF3 as the history fills (two
     restarts), keep two past levels in state(), and do better than BDF2 on the film (only
     just: measured 4.90e-5 against 5.27e-5 at 40 steps, the O(Δt²) local error of the
-    backward-Euler start dominates both; the observed order 3 would need a third-order
-    start, which the family does not have)."""
+    backward-Euler start dominates both; its order 3 is seen from a third-order history:
+    test_bdf3_order_from_its_history)."""
     np.testing.assert_allclose(np.concatenate([[x] if np.isscalar(x) else x
-                                               for x in lagrange_bdf((0.3, 0.2))]),
+                                               for x in _lagrange_bdf((0.3, 0.2))]),
                                np.concatenate([[x] if np.isscalar(x) else x
                                                for x in BDF2.formula((0.3, 0.2))]), rtol=1e-13)
     assert BDF3.coefficients((0.3,)) == BackwardEuler.formula((0.3,))
@@ -250,3 +223,47 @@ def test_a_new_bdf_order_is_one_class():
     e2 = np.abs(run(BDF2, 40)[1] - reference).max()
     print(f"film, 40 steps: BDF3 error {e3:.3e}, BDF2 {e2:.3e}")
     assert e3 < e2
+
+
+def _bdf2_levels(n_steps):
+    """x after each of ``n_steps`` constant BDF2 steps over [0, 2T] (and at t = 0)."""
+    sim = build(layer_case(time={"scheme": "bdf2", "end": 2 * T}))
+    levels = [sim.x.copy()]
+    for _ in range(n_steps):
+        sim.advance(2 * T / n_steps)
+        levels.append(sim.x.copy())
+    return sim, levels
+
+
+def test_bdf3_order_from_its_history():
+    """BDF3 started from its history taken from an accurate reference (u at t₀, t₀ − Δt,
+    t₀ − 2Δt), so with no backward-Euler start: on the film from t₀ = T to 2T its observed
+    order is 3.  Reference: the Richardson extrapolation (4 u_h − u_2h)/3 of BDF2 with 2560
+    and 1280 steps over [0, 2T], O(h³) (measured: BDF3 pair rates 3.06, 2.98, 2.98, fit
+    3.00; with the plain 2560-step BDF2 as reference the last pair rate fell to 2.85)."""
+    n_ref = 2560
+    ref, fine = _bdf2_levels(n_ref)
+    _, coarse = _bdf2_levels(n_ref // 2)
+    levels = {k: (4 * fine[k] - coarse[k // 2]) / 3 for k in range(0, n_ref + 1, 2)}
+    cells = ref.active_cells.copy()
+    exact = ref.disc.velocity_at(levels[n_ref], PTS)[:, 0]
+    errors = []
+    for n in NS:
+        stride = n_ref // (2 * n)                     # fine steps per Δt = T/n
+        now = n_ref // 2
+        sim = build(layer_case(time={"scheme": "bdf3", "end": 2 * T}))
+        dt = T / n
+        sim.stepper.load_state({"history": {
+            "levels": [(levels[now - stride], dt), (levels[now - 2 * stride], dt)],
+            "x_new": levels[now].copy(), "cells": cells,
+            "dofs": sim.disc.velocity_dofs_of_cells(cells)}, "restarts": 0})
+        sim.x = levels[now].copy()
+        for _ in range(n):
+            sim.advance(dt)
+        assert sim.stepper.restarts == 0              # every step of order 3
+        errors.append(np.abs(sim.disc.velocity_at(sim.x, PTS)[:, 0] - exact).max())
+    e = np.array(errors)
+    slope = -np.polyfit(np.log(NS), np.log(e), 1)[0]
+    pairs = np.round(np.log2(e[:-1] / e[1:]), 3)
+    print(f"bdf3 from its history: errors {e}, pair rates {pairs}, fitted {slope:.3f}")
+    assert abs(slope - BDF3.order) < 0.15
