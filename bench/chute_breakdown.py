@@ -50,6 +50,7 @@ def worker(nx, nz, solver, out):
     import resource
     import tomllib
 
+    from femchute.run import run_simulation
     from femchute.cases import case_to_toml, load_case, parse_case
     from femchute.simulation import build
     d = tomllib.loads(case_to_toml(load_case(CASE)))
@@ -67,7 +68,7 @@ def worker(nx, nz, solver, out):
 
     lsolver.solve = counting
     t0 = time.perf_counter()
-    s = sim.run(out, force=True)
+    s = run_simulation(sim, out, force=True)
     wall = time.perf_counter() - t0
     st = dict(lsolver.stats)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

@@ -33,8 +33,9 @@ STATIONS = (0.25, 0.5, 0.75)
 
 def run(nx, nz, cfl, out):
     """(summary, scalars, wall) of one run; scalars from femchute.sweep.run_scalars."""
+    from femchute.run import run_simulation
     from femchute.cases import case_to_toml, load_case, parse_case
-    from femchute.io import RunDirectory
+    from femchute.rundir import RunDirectory
     from femchute.simulation import build
     d = tomllib.loads(case_to_toml(load_case(CASE)))
     d["mesh"]["nx"], d["mesh"]["nz"] = nx, nz
@@ -43,7 +44,7 @@ def run(nx, nz, cfl, out):
     sim = build(parse_case(d))
     t0 = time.perf_counter()
     try:
-        summary = sim.run(out, force=True)
+        summary = run_simulation(sim, out, force=True)
     except SimulationError as exc:      # the Courant guard: the run directory has the rest
         summary = dict(status="failed", message=str(exc), steps=sim.steps,
                        mass_balance=sim.mass_balance())

@@ -92,6 +92,7 @@ def worker(variant, nx, nz, out, profile_top, permc):
         from femchute import linsolve
         linsolve.SUPERLU_FAST = dict(linsolve.SUPERLU_FAST, permc_spec=permc)
 
+    from femchute.run import run_simulation
     from femchute.cases import case_to_toml, load_case, parse_case
     from femchute.simulation import build
     surface, model = VARIANTS[variant]
@@ -123,7 +124,7 @@ def worker(variant, nx, nz, out, profile_top, permc):
     t0, c0 = time.perf_counter(), time.process_time()
     if prof:
         prof.enable()
-    s = sim.run(out, force=True)
+    s = run_simulation(sim, out, force=True)
     if prof:
         prof.disable()
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0

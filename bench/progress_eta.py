@@ -45,6 +45,7 @@ class Recorder:
 
 
 def record(nx, nz):
+    from femchute.run import run_simulation
     from femchute.cases import case_to_toml, load_case, parse_case
     from femchute.simulation import build
     d = tomllib.loads(case_to_toml(load_case(CASE)))
@@ -54,7 +55,7 @@ def record(nx, nz):
     rec = Recorder()
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        sim.run(Path(tmp) / "run", progress=rec, force=True)
+        run_simulation(sim, Path(tmp) / "run", progress=rec, force=True)
     return case, t0, rec.samples
 
 

@@ -23,8 +23,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from femchute.cases import load_case  # noqa: E402
-from femchute.io import read_csv  # noqa: E402
-from femchute.simulation import run_case  # noqa: E402
+from femchute.rundir import read_csv  # noqa: E402
+from femchute.run import run_case  # noqa: E402
 
 OUT = Path(os.environ.get("FEMCHUTE_EXAMPLES_OUT",
                           Path(tempfile.gettempdir()) / "femchute-examples"))

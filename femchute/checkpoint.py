@@ -7,7 +7,7 @@ member ``meta.json`` holds
 * ``format`` (:data:`FORMAT`), ``femchute_version``;
 * ``case`` (the resolved case as TOML, without its source line) and ``case_sha256`` (the
   SHA-256 of that text);
-* ``t``, ``steps`` (where the run was), ``loop`` (the schedules' positions and intervals),
+* ``t``, ``steps`` (where the run was), ``loop`` (every named callback's schedule position),
   ``fields_written`` (field steps of fields.h5 that belong to the checkpoint);
 * ``tree``: the nested state (:meth:`Simulation.state` and the tables so far).  Dicts (string
   keys), lists and tuples are JSON objects ``{"dict": ...}``, ``{"list": [...]}``,
@@ -35,16 +35,16 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .io import RunDirectoryError, atomic_write
+from .rundir import CHECKPOINT_FILE, LEGACY_CHECKPOINT_FILES, RunDirectoryError, atomic_write
 
 __all__ = ["FORMAT", "CHECKPOINT_NAME", "LEGACY_NAMES", "CheckpointError", "write_checkpoint",
            "read_checkpoint", "verify", "case_text", "encode_tree", "decode_tree"]
 
 #: version of the checkpoint layout; a checkpoint of another format is refused
-FORMAT = 3
-CHECKPOINT_NAME = "checkpoint.npz"
+FORMAT = 4
+CHECKPOINT_NAME = CHECKPOINT_FILE
 #: checkpoints of older femchute versions (pickles): never loaded, named in the refusal
-LEGACY_NAMES = ("checkpoint.pkl",)
+LEGACY_NAMES = LEGACY_CHECKPOINT_FILES
 #: case keys a resume may change (a key equal to one or starting with one ending in '.')
 RESUMABLE_KEYS = ("time.end", "output.")
 _META = "meta.json"

@@ -104,7 +104,7 @@ def _load(args, resume):
         if bad:
             raise CaseError(f"--resume: override {bad[0]!r} would change the run; only "
                             "time.end and output.* may change")
-        from .io import RunDirectory
+        from .rundir import RunDirectory
         return RunDirectory(resume).load_case(args.set)
     if not args.case:
         raise CaseError("missing CASE (or --resume DIR)")
@@ -141,8 +141,10 @@ def _check(args) -> int:
 def _interrupted(out, started: float) -> str:
     """The line for Ctrl-C: the run's own message (summary.json, if this run wrote it)."""
     import json
+
+    from .rundir import SUMMARY_FILE
     try:
-        path = out / "summary.json"
+        path = out / SUMMARY_FILE
         if path.stat().st_mtime >= started:
             message = json.loads(path.read_text()).get("message", "")
             if message:
@@ -156,8 +158,9 @@ def _run(args) -> int:
     import time
 
     from .estimate import check_work
-    from .io import RunDirectoryError
-    from .simulation import SimulationError, run_case
+    from .rundir import RunDirectoryError
+    from .loop import SimulationError
+    from .run import run_case
     started = time.time() - 1.0
     resume = args.resume
     case = _load(args, resume)
@@ -192,7 +195,7 @@ def _main(argv: list[str]) -> int:
         import logging
         logging.basicConfig(level=logging.INFO, format="femchute: %(name)s: %(message)s")
     from .cases import CaseError
-    from .io import RunDirectoryError
+    from .rundir import RunDirectoryError
     try:
         if getattr(args, "func", None) is not None:
             return args.func(args)

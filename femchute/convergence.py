@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from .cases import CaseError, load_case
-from .io import RunDirectoryError, make_output_directory
+from .rundir import RunDirectoryError, make_output_directory
 from .rundir_lock import RunLock
 
 SCALARS = ("h_channel_mean", "gamma_mean", "u_mean_out", "h_mid", "u_mean_mid", "u_surf_mid",
@@ -233,7 +233,7 @@ def analyse_levels(dirs, formal_order=1.0, average_from=None) -> tuple[list[dict
     """(levels rows, convergence rows) from the level directories [(dir, nx, nz)]; with
     ``average_from`` (s) of the profiles averaged over t ≥ average_from instead of the final
     ones (:func:`femchute.sweep.time_averaged_profile`)."""
-    from .io import RunDirectory
+    from .rundir import RunDirectory
     from .sweep import run_scalars, time_averaged_profile
     runs = [RunDirectory(d) for d, _, _ in dirs]
     L = runs[0].case.geometry.length
@@ -292,7 +292,7 @@ def _fmt(v):
 
 
 def write_tables(out_dir, levels, rows):
-    from .io import atomic_write
+    from .rundir import atomic_write
     out_dir = Path(out_dir)
     cols = list(levels[0].keys())
     buf = io.StringIO()

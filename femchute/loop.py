@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import signal
 import threading
 from dataclasses import dataclass, field
 from typing import Callable
 
-__all__ = ["SimulationError", "TimeInterval", "EveryStep", "Callback", "TimeLoop",
+__all__ = ["SimulationError", "Schedule", "TimeInterval", "EveryStep", "Callback", "TimeLoop",
            "InterruptFlag", "StopRequested", "sigint_deferred", "last_signal"]
 
 log = logging.getLogger(__name__)
@@ -52,19 +53,48 @@ def same_time(a: float, b: float) -> bool:
     return abs(a - b) <= MERGE_RTOL * max(abs(a), abs(b))
 
 
-class EveryStep:
+class Schedule:
+    """When a callback is due.  A schedule declares ``aligned`` (steps are shortened to land
+    on its :attr:`next_time`) and ``interval`` (s, None: no period), answers :meth:`due`
+    after a step and moves on in :meth:`advance`; :meth:`state` / :meth:`load_state` give
+    its position to checkpoints (plain data), so every named callback's schedule continues
+    on resume where it was."""
+    aligned: bool = False
+    interval: float | None = None
+
+    @property
+    def next_time(self) -> float:
+        """The next time it is due at (s); only an aligned schedule needs one."""
+        return float("inf")
+
+    def due(self, t: float, landed_on: float | None) -> bool:
+        """Whether the callback runs after the step that ended at ``t`` (``landed_on``: the
+        aligned time the step landed on, or None)."""
+        raise NotImplementedError
+
+    def advance(self, t: float) -> None:
+        """Move on past a time it was due at (nothing by default)."""
+
+    def state(self) -> dict:
+        """Its position (plain data; {} when it has none)."""
+        return {}
+
+    def load_state(self, state: dict, t: float) -> None:
+        """Continue from a :meth:`state` of a run at time ``t`` (s)."""
+
+    def check_state(self, state: dict, t: float) -> None:
+        """A ValueError when ``state`` is not a position of this kind of schedule at ``t``."""
+
+
+class EveryStep(Schedule):
     """Due after every step."""
-    aligned = False
 
     def due(self, t: float, landed_on: float | None) -> bool:
         return True
 
-    def advance(self, t: float) -> None:
-        """Nothing to count."""
-
 
 @dataclass
-class TimeInterval:
+class TimeInterval(Schedule):
     """Due at t = k·interval, k = index, index + 1, ... (s).
 
     ``aligned``: steps are shortened to land on these times, and the schedule is due when a
@@ -91,13 +121,43 @@ class TimeInterval:
         while self.index * self.interval <= t * (1 + LANDING_RTOL):
             self.index += 1
 
+    def state(self) -> dict:
+        """{"index": k, "interval": s}."""
+        return {"index": self.index, "interval": self.interval}
+
+    def load_state(self, state: dict, t: float) -> None:
+        """The checkpoint's index; a schedule whose interval changed (``--resume --set
+        output.every=...``) continues at its first time after ``t``."""
+        if state.get("interval") == self.interval and "index" in state:
+            self.index = int(state["index"])
+            return
+        self.index = max(1, int(t / self.interval))
+        while self.index * self.interval <= t * (1 + 1e-12):
+            self.index += 1
+
+    def check_state(self, state: dict, t: float) -> None:
+        """A ValueError unless ``index`` is a count whose interval [(k−1)·interval,
+        k·interval) holds ``t`` (to 1e-9) and ``interval`` a positive finite time."""
+        k, interval = state.get("index"), state.get("interval")
+        if set(state) - {"index", "interval"} or type(k) is not int or \
+                not _finite_number(interval) or interval <= 0 or not 1 <= k <= 2 ** 53:
+            raise ValueError(f"index {k!r}, interval {interval!r}")
+        tol = 1e-9 * max(abs(t), interval)
+        if not (k - 1) * interval <= t + tol or not k * interval > t - tol:
+            raise ValueError(f"index {k} (next time {k * interval:.6g} s) does not follow "
+                             f"t = {t:.6g} s")
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
 
 @dataclass
 class Callback:
     """``func(model)`` run after a step when ``schedule`` is due, and also after the step
     that reaches the end time if ``at_end``."""
     func: Callable
-    schedule: object = field(default_factory=EveryStep)
+    schedule: Schedule = field(default_factory=EveryStep)
     at_end: bool = False
 
 
@@ -122,7 +182,7 @@ class TimeLoop:
     def target(self) -> float:
         """The time the next step aims at: the end or an aligned schedule's next time."""
         times = [cb.schedule.next_time for cb in self.callbacks.values()
-                 if getattr(cb.schedule, "aligned", False)]
+                 if cb.schedule.aligned]
         return min(times + [self.end])
 
     def aligned_dt(self, dt: float) -> float:
@@ -184,12 +244,40 @@ class TimeLoop:
                 if self.stop.requested and not self.finished:
                     raise StopRequested
 
+    def schedule_states(self) -> dict:
+        """{name: the schedule's :meth:`Schedule.state`} of every callback whose schedule has a
+        position (a checkpoint's ``loop``)."""
+        return {name: cb.schedule.state() for name, cb in self.callbacks.items()
+                if cb.schedule.state()}
+
+    def check_schedule_states(self, states: dict, t: float) -> None:
+        """A ValueError naming the callback whose state in ``states`` (of a checkpoint at
+        ``t``) does not fit its schedule (:meth:`Schedule.check_state`); the state of a
+        callback this loop does not have is not used."""
+        if not isinstance(states, dict):
+            raise ValueError("loop: not a dict of schedule states")
+        for name, st in states.items():
+            if not isinstance(st, dict):
+                raise ValueError(f"loop: the {name} schedule's state is not a dict")
+            if name in self.callbacks:
+                try:
+                    self.callbacks[name].schedule.check_state(st, t)
+                except ValueError as exc:
+                    raise ValueError(f"loop: the {name} schedule's {exc}") from None
+
+    def load_schedule_states(self, states: dict, t: float) -> None:
+        """Put every named callback's schedule where a checkpoint at ``t`` had it (a callback
+        not in ``states`` keeps its own position)."""
+        for name, cb in self.callbacks.items():
+            if name in states:
+                cb.schedule.load_state(states[name], t)
+
     def check_schedules(self) -> None:
         """Refuse (SimulationError) an aligned schedule more frequent than the steps allow:
         an interval below ``dt_min``, or too short to move the time at t = ``end``."""
         for name, cb in self.callbacks.items():
-            interval = getattr(cb.schedule, "interval", None)
-            if not getattr(cb.schedule, "aligned", False) or interval is None:
+            interval = cb.schedule.interval
+            if not cb.schedule.aligned or interval is None:
                 continue
             if interval < self.dt_min or interval <= abs(self.end) * MERGE_RTOL:
                 raise SimulationError(

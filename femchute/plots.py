@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .grading import is_graded
-from .io import NotARunError, RunDirectory, RunDirectoryError, _new_file_mode
+from .rundir import RunDirectory, RunDirectoryError, _new_file_mode, read_field_step
 from .scales import H_REF, Scales, froude_number, time_scale, velocity_scale
 
 
@@ -57,7 +57,7 @@ def _mpl():
 
 
 class Run(RunDirectory):
-    """One run directory (:class:`femchute.io.RunDirectory`: case, summary, tables, fields)
+    """One run directory (:class:`femchute.rundir.RunDirectory`: case, summary, tables, fields)
     with the paper's scales (29) of its case (:class:`femchute.scales.Scales`) and a label."""
 
     def __init__(self, path):
@@ -95,37 +95,10 @@ class Run(RunDirectory):
     # ---------------------------------------------------------------------- fields
     @functools.cached_property
     def _fields(self):
-        """(the vertex grid, list of (t, point data, cell data)) of fields.xdmf, all steps."""
-        with self._reading_fields() as r:
-            grid = _Grid(*r.read_points_cells())
-            steps = [_raw_step(*r.read_data(k)) for k in range(r.num_steps)]
-        return grid, steps
-
-    @contextlib.contextmanager
-    def _reading_fields(self):
-        """meshio's TimeSeriesReader of fields.xdmf; a file that cannot be read (a damaged
-        or cut .xdmf, a fields.h5 that is not HDF5 or lacks a listed step) is a one-line
-        :class:`RunDirectoryError` naming it; a missing one a FileNotFoundError."""
-        import xml.etree.ElementTree as ET
-
-        import meshio
-        h5 = self.fields_path.with_suffix(".h5")
-        for path in (self.fields_path, h5):
-            if not path.is_file():
-                raise NotARunError(f"{path}: missing (no such file in the run directory)")
-        try:
-            with meshio.xdmf.TimeSeriesReader(str(self.fields_path)) as r:
-                yield r
-        except ET.ParseError as exc:
-            raise RunDirectoryError(f"{self.fields_path}: not a readable XDMF file ({exc}): "
-                                    "damaged or cut short") from None
-        except (OSError, KeyError, ValueError, IndexError, TypeError, AttributeError,
-                meshio.ReadError) as exc:
-            text = " ".join(str(exc).split())[:160]
-            name = h5 if isinstance(exc, OSError) or "h5" in text.lower() else \
-                f"{self.fields_path} (with {h5.name})"
-            raise RunDirectoryError(f"{name}: cannot read the fields ({type(exc).__name__}: "
-                                    f"{text}): damaged or cut short") from None
+        """(the vertex grid, list of (t, point data, cell data)) of fields.xdmf, all steps
+        (:meth:`femchute.rundir.RunDirectory.read_fields`)."""
+        points, cells, steps = self.read_fields()
+        return _Grid(points, cells), steps
 
     @property
     def field_times(self) -> np.ndarray:
@@ -143,27 +116,14 @@ class Run(RunDirectory):
                                                                           * self.T)))
         return grid.step(self, *steps[k])
 
-    @property
-    def field_count(self) -> int:
-        """The number of output times in fields.xdmf (0 without fields)."""
-        if not self.has_fields:
-            return 0
-        with self._reading_fields() as r:
-            return r.num_steps
-
     def field_steps(self):
         """Every output time of fields.xdmf in turn, ``(t, X, Z, F, fluid)`` as :meth:`field`,
         read one step at a time through meshio's XDMF TimeSeriesReader (memory holds one
         step; for the animation)."""
-        with self._reading_fields() as r:
+        with self.fields_reader() as r:
             grid = _Grid(*r.read_points_cells())
             for k in range(r.num_steps):
-                yield grid.step(self, *_raw_step(*r.read_data(k)))
-
-
-def _raw_step(t, point_data, cell_data):
-    return (float(t), {n: np.asarray(v) for n, v in point_data.items()},
-            {n: np.asarray(v[0]) for n, v in cell_data.items()})
+                yield grid.step(self, *read_field_step(r, k))
 
 
 class _Grid:

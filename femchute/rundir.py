@@ -8,13 +8,18 @@ summary.json: one schema for both solvers, :data:`SUMMARY_KEYS` (every summary h
 :data:`SUMMARY_OPTIONAL_KEYS` and :data:`MASS_BALANCE_KEYS`; :func:`make_summary` builds (and
 checks) the dict a solver writes.  Solver-specific information goes under ``details``.
 
+The names of the files in a run directory are defined here and nowhere else
+(:data:`CASE_FILE`, :data:`SUMMARY_FILE`, ...).
+
 Reading: :class:`RunDirectory` (or :func:`read_run`) is the one reader of a run directory
-(case, summary, tables, fields), used by the figures, the sweeps, the convergence study, the
-FEM-FD comparison and ``--resume``.  The times of the tables can be scaled by the paper's
-scales (29), :mod:`femchute.scales` (docs/theory-model.md).
+(case, summary, tables, fields: :meth:`RunDirectory.fields_reader`), used by the figures,
+the sweeps, the convergence study, the FEM-FD comparison and ``--resume``.  The times of
+the tables can be scaled by the paper's scales (29), :mod:`femchute.scales`
+(docs/theory-model.md).
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import errno
 import functools
@@ -32,6 +37,27 @@ STATION_COLUMNS = ("t", "x", "z", "u", "w", "p", "p_dyn", "nu_eff", "froude")
 TIMESERIES_COLUMNS = ("t", "dt", "volume", "flux_in", "flux_out", "inflow_volume",
                       "outflow_volume", "mass_error", "h_mid", "u_mean_mid", "u_base_mid",
                       "steps")
+
+# ------------------------------------------------------------ the files of a run directory
+#: the resolved case of the run
+CASE_FILE = "case.toml"
+#: the run's summary (:func:`make_summary`)
+SUMMARY_FILE = "summary.json"
+#: the tables (:class:`Table`)
+PROFILES_FILE = "profiles.csv"
+STATIONS_FILE = "stations.csv"
+TIMESERIES_FILE = "timeseries.csv"
+#: the fields: the XDMF time series and its HDF5 data (:class:`FieldWriter`)
+FIELDS_XDMF = "fields.xdmf"
+FIELDS_H5 = "fields.h5"
+#: the state a run continues from (:mod:`femchute.checkpoint`)
+CHECKPOINT_FILE = "checkpoint.npz"
+#: checkpoints of older femchute versions (pickles): never loaded, named in the refusal
+LEGACY_CHECKPOINT_FILES = ("checkpoint.pkl",)
+#: the run's log
+RUN_LOG_FILE = "run.log"
+#: the directory's lock (:mod:`femchute.rundir_lock`)
+LOCK_FILE = "run.lock"
 
 
 class RunDirectoryError(RuntimeError):
@@ -120,10 +146,10 @@ def check_regular(path: str | Path) -> None:
 
 #: the files a run writes into its directory (``--force`` removes these and nothing else,
 #: with the temporary files ``.NAME.*.tmp`` of an interrupted write)
-RUN_FILES = ("case.toml", "summary.json", "profiles.csv", "stations.csv", "timeseries.csv",
-             "fields.xdmf", "fields.h5", "checkpoint.npz", "checkpoint.pkl", "run.log")
+RUN_FILES = (CASE_FILE, SUMMARY_FILE, PROFILES_FILE, STATIONS_FILE, TIMESERIES_FILE,
+             FIELDS_XDMF, FIELDS_H5, CHECKPOINT_FILE, *LEGACY_CHECKPOINT_FILES, RUN_LOG_FILE)
 #: files whose presence means the directory holds a run (refused without ``--force``)
-RUN_MARKERS = ("summary.json", "checkpoint.npz", "checkpoint.pkl")
+RUN_MARKERS = (SUMMARY_FILE, CHECKPOINT_FILE, *LEGACY_CHECKPOINT_FILES)
 
 
 def make_output_directory(path: str | Path) -> Path:
@@ -148,7 +174,7 @@ def make_output_directory(path: str | Path) -> Path:
 
 def _status(path: Path) -> str:
     try:
-        return str(json.loads((path / "summary.json").read_text()).get("status", "?"))
+        return str(json.loads((path / SUMMARY_FILE).read_text()).get("status", "?"))
     except (OSError, ValueError, AttributeError):
         return "?"
 
@@ -162,7 +188,7 @@ def prepare_run_directory(path: str | Path, force: bool = False) -> Path:
     if held and not force:
         status = _status(path)
         hint = (f", --resume {path} to continue it" if status != "finished" and
-                (path / "checkpoint.npz").exists() else "")
+                (path / CHECKPOINT_FILE).exists() else "")
         raise RunDirectoryError(f"{path} already holds a run (status '{status}'); use --force "
                                 f"to overwrite{hint} or --out to choose another directory")
     taken = [name for name in RUN_FILES if os.path.lexists(path / name)]
@@ -334,8 +360,8 @@ class FieldWriter:
     by a rename (a reader keeps the old file it opened).
     """
 
-    H5 = "fields.h5"
-    XDMF = "fields.xdmf"
+    H5 = FIELDS_H5
+    XDMF = FIELDS_XDMF
 
     def __init__(self, directory: str | Path, points: np.ndarray, quads: np.ndarray,
                  slots: int = 16, keep: int | None = None, run_id: str | None = None,
@@ -582,8 +608,8 @@ def make_summary(**fields) -> dict:
 
 # ------------------------------------------------------------------------ run directory
 #: the tables of a run directory: attribute name -> file name
-RUN_TABLES = {"profiles": "profiles.csv", "stations": "stations.csv",
-              "timeseries": "timeseries.csv"}
+RUN_TABLES = {"profiles": PROFILES_FILE, "stations": STATIONS_FILE,
+              "timeseries": TIMESERIES_FILE}
 
 
 class RunDirectory:
@@ -601,7 +627,7 @@ class RunDirectory:
         self.path = Path(path)
         if not self.path.is_dir():
             raise NotARunError(f"{self.path}: not a run directory (no such directory)")
-        if not (self.path / "case.toml").is_file():
+        if not (self.path / CASE_FILE).is_file():
             raise NotARunError(f"{self.path}: not a run directory (no case.toml)")
 
     @property
@@ -628,7 +654,7 @@ class RunDirectory:
         """case.toml with ``section.key=value`` overrides applied (e.g. ``--resume --set``);
         a bad case.toml is a :class:`RunDirectoryError`, a bad override a CaseError."""
         from .cases import CaseError, load_case
-        path = self.file("case.toml")
+        path = self.file(CASE_FILE)
         try:
             check_utf8(path)
         except CaseError as exc:
@@ -642,7 +668,7 @@ class RunDirectory:
     @functools.cached_property
     def summary(self) -> dict:
         """summary.json as a dict."""
-        p = self.file("summary.json")
+        p = self.file(SUMMARY_FILE)
         try:
             return json.loads(p.read_text())
         except ValueError as exc:
@@ -726,17 +752,68 @@ class RunDirectory:
     @property
     def fields_path(self) -> Path:
         """fields.xdmf (its data are in fields.h5 beside it); it may not exist."""
-        return self.path / "fields.xdmf"
+        return self.path / FIELDS_XDMF
 
     @property
     def has_fields(self) -> bool:
         """fields.xdmf and fields.h5 exist (output.fields = true)."""
-        return self.fields_path.is_file() and self.fields_path.with_suffix(".h5").is_file()
+        return self.fields_path.is_file() and (self.path / FIELDS_H5).is_file()
 
     @property
     def checkpoint_path(self) -> Path:
         """checkpoint.npz (what ``--resume`` continues from); it may not exist."""
-        return self.path / "checkpoint.npz"
+        return self.path / CHECKPOINT_FILE
+
+    # ---------------------------------------------------------------------- fields
+    @contextlib.contextmanager
+    def fields_reader(self):
+        """meshio's TimeSeriesReader of fields.xdmf; a file that cannot be read (a damaged
+        or cut .xdmf, a fields.h5 that is not HDF5 or lacks a listed step) is a one-line
+        :class:`RunDirectoryError` naming it; a missing one a FileNotFoundError."""
+        import xml.etree.ElementTree as ET
+
+        import meshio
+        h5 = self.path / FIELDS_H5
+        for path in (self.fields_path, h5):
+            if not path.is_file():
+                raise NotARunError(f"{path}: missing (no such file in the run directory)")
+        try:
+            with meshio.xdmf.TimeSeriesReader(str(self.fields_path)) as r:
+                yield r
+        except ET.ParseError as exc:
+            raise RunDirectoryError(f"{self.fields_path}: not a readable XDMF file ({exc}): "
+                                    "damaged or cut short") from None
+        except (OSError, KeyError, ValueError, IndexError, TypeError, AttributeError,
+                meshio.ReadError) as exc:
+            text = " ".join(str(exc).split())[:160]
+            name = h5 if isinstance(exc, OSError) or "h5" in text.lower() else \
+                f"{self.fields_path} (with {h5.name})"
+            raise RunDirectoryError(f"{name}: cannot read the fields ({type(exc).__name__}: "
+                                    f"{text}): damaged or cut short") from None
+
+    def read_fields(self) -> tuple[np.ndarray, list, list]:
+        """(points, cells, [(t, point data, cell data) of every step]) of fields.xdmf
+        (:func:`read_field_step`)."""
+        with self.fields_reader() as r:
+            points, cells = r.read_points_cells()
+            steps = [read_field_step(r, k) for k in range(r.num_steps)]
+        return points, cells, steps
+
+    @property
+    def field_count(self) -> int:
+        """The number of output times in fields.xdmf (0 without fields)."""
+        if not self.has_fields:
+            return 0
+        with self.fields_reader() as r:
+            return r.num_steps
+
+
+def read_field_step(reader, k: int) -> tuple[float, dict, dict]:
+    """Step ``k`` of a :meth:`RunDirectory.fields_reader`: (t, point data, cell data), the
+    arrays as numpy arrays (cell data of the one quad block)."""
+    t, point_data, cell_data = reader.read_data(k)
+    return (float(t), {n: np.asarray(v) for n, v in point_data.items()},
+            {n: np.asarray(v[0]) for n, v in cell_data.items()})
 
 
 def check_utf8(path: str | Path) -> None:

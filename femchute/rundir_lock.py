@@ -24,14 +24,14 @@ import socket
 import stat
 from pathlib import Path
 
-from .io import RunDirectoryError, atomic_write
+from .rundir import LOCK_FILE, RunDirectoryError, atomic_write
 
 __all__ = ["RunLock", "RunDirectoryBusy", "LOCK_NAME", "read_regular"]
 
 log = logging.getLogger(__name__)
 
 #: the file naming the holder of a run directory's lock
-LOCK_NAME = "run.lock"
+LOCK_NAME = LOCK_FILE
 
 
 class RunDirectoryBusy(RunDirectoryError):
@@ -80,7 +80,7 @@ class RunLock:
     """The exclusive lock of a run directory (see the module docstring).
 
     :meth:`acquire` raises :class:`RunDirectoryBusy` when another process holds it and a
-    :class:`~femchute.io.RunDirectoryError` when the directory cannot be opened or written;
+    :class:`~femchute.rundir.RunDirectoryError` when the directory cannot be opened or written;
     ``stale_pid`` is the pid of a dead holder whose lock file was taken over (else None).
     ``what`` names the writer in the refusal ("femchute run", "femchute sweep")."""
 

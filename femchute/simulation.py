@@ -1,20 +1,21 @@
 """A simulation: a case built into a discretisation, a bed law, a free-surface strategy and a
-bound time stepper; one step at a time, or run to the end in the scheduled time loop.
+bound time stepper; one step at a time (a time loop runs it to the end: :mod:`femchute.run`).
 
     sim = build(load_case("cases/paper/coulomb-d25.toml"))
-    summary = sim.run("runs/coulomb-d25")
+    summary = run_simulation(sim, "runs/coulomb-d25")      # femchute.run
 
-Where things live: the element pairs in :mod:`femchute.discretisation`, the bed laws in
-:mod:`femchute.basal`, the free surface in :mod:`femchute.surface`, the steppers in
-:mod:`femchute.stepper`, the loop and its schedules in :mod:`femchute.loop`, the run directory
-in :mod:`femchute.writers`.
+The simulation is the model: it knows nothing of the time loop, the run directory or the
+progress line.  Where things live: the element pairs in :mod:`femchute.discretisation`, the
+bed laws in :mod:`femchute.basal`, the free surface in :mod:`femchute.surface`, the steppers
+in :mod:`femchute.stepper`, the loop and its schedules in :mod:`femchute.loop`, how a run
+proceeds in :mod:`femchute.run`, the run directory in :mod:`femchute.rundir` and
+:mod:`femchute.writers`.
 """
 from __future__ import annotations
 
 import collections
 import logging
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -24,18 +25,16 @@ from .cases import Case, CaseError, start_from_rest_of
 from .cutcell import FluidRegion
 from .diagnostics import Diagnostics
 from .discretisation import get_scheme
-from .io import TIMESERIES_COLUMNS, make_summary
 from .linsolve import LinearSolveError, LinearSolver, resolve_solver
-from .loop import LANDING_RTOL, SimulationError
+from .loop import SimulationError
 from .grading import mesh_lines
 from .markers import OverlayGrid
 from .rheology import make_rheology, needs_pressure
 from .scales import time_scale
 from .stepper import StepProblem, get_stepper
 from .surface import make_surface
-from .writers import make_loop, run_loop
 
-__all__ = ["Simulation", "SimulationError", "build", "run_case"]
+__all__ = ["Simulation", "SimulationError", "build"]
 
 log = logging.getLogger(__name__)
 
@@ -124,14 +123,18 @@ class Simulation:
         self.dt_range = [math.inf, 0.0]
         self.timings = {"assembly": 0.0, "solve": 0.0, "markers": 0.0, "diagnostics": 0.0,
                         "output": 0.0}
-        guards = [self.check_finite] + ([self.check_courant] if self.surface.moves_material
-                                        else [])
-        #: the time loop: guards first; :meth:`run` adds the run directory's writers
-        self.loop = make_loop(self, guards, step_errors=(LinearSolveError,))
-        #: what ended the run early: "kinetic_energy" (time.stop_kinetic_energy), else None
+        #: what ended the run early: "kinetic_energy" (time.stop_kinetic_energy, the
+        #: callback :class:`femchute.run.KineticEnergyStop`), else None
         self.stopped_by = None
-        if case.time.stop_kinetic_energy is not None:       # (release only: cases.py)
-            self.loop.add_callback("stop_kinetic_energy", self.check_kinetic_energy)
+
+    #: exceptions of :meth:`advance` that mean the step failed (the loop names time and step)
+    step_errors = (LinearSolveError,)
+
+    def guards(self) -> list:
+        """The callbacks that stop a run that went wrong, run first after every step: the
+        finite solution, and the Courant bound where markers move."""
+        return [self.check_finite] + ([self.check_courant] if self.surface.moves_material
+                                      else [])
 
     def _with_hydrostatic_pressure(self, x):
         """x with the hydrostatic pressure g cos ζ (h(x) − z)⁺ (m²/s², h the surface's
@@ -180,16 +183,6 @@ class Simulation:
         self.stepper.problem.fixed_values = np.asarray(values, dtype=float)
 
     # ------------------------------------------------------------------- one step
-    def time_step(self, dt: float) -> None:
-        """One step of dt (s) and the callbacks due after it (:attr:`loop`)."""
-        self.loop.time_step(dt)
-
-    def add_callback(self, name: str, func, schedule=None, at_end: bool = False) -> None:
-        """Run ``func(sim)`` after the steps ``schedule`` says (every step by default; a
-        :class:`~femchute.loop.TimeInterval` for times k·interval), in :meth:`time_step` and
-        :meth:`run`."""
-        self.loop.add_callback(name, func, schedule, at_end)
-
     def stable_dt(self) -> float:
         """Δt = min(dt_max, cfl min(dx/max|u|, dz/max|w|)) over the velocity dofs in use
         (max|u| at least the inflow's largest velocity)."""
@@ -351,10 +344,10 @@ class Simulation:
 
     # ------------------------------------------------ outputs (read by the writers)
     @property
-    def series_columns(self) -> tuple[str, ...]:
-        """The timeseries.csv columns: those of docs/outputs.md and the free-surface
+    def extra_series_columns(self) -> tuple[str, ...]:
+        """The timeseries.csv columns after those of docs/outputs.md: the free-surface
         strategy's own (released material: ``x_front``, ``h_max``)."""
-        return TIMESERIES_COLUMNS + tuple(self.surface.series_columns)
+        return tuple(self.surface.series_columns)
 
     def series_row(self) -> dict:
         """One timeseries.csv row of the current state."""
@@ -406,7 +399,8 @@ class Simulation:
                 f"unknowns {self.disc.n_dofs} ({self.disc.ncells} cells)"]
 
     def summary(self, status: str, message: str, wall: float) -> dict:
-        """summary.json (the schema of :func:`femchute.io.make_summary`)."""
+        """The fields of summary.json (the run checks them against the schema:
+        :func:`femchute.rundir.make_summary`)."""
         extra = dict(self.surface.summary())
         if self.case.time.stop_kinetic_energy is not None and status == "finished":
             extra["details"] = dict(extra.get("details", {}), stopped_by=self.stopped_by
@@ -419,7 +413,7 @@ class Simulation:
                                     active_set_cycles=self.active_set_cycles)
         if self.bed.max_iterations:                  # a law with an active set (BedLaw)
             extra["active_set_unconverged_steps"] = self.bed.unconverged_steps
-        return make_summary(
+        return dict(
             status=status, message=message, solver="femchute-fem", scheme=self.disc.name,
             time_scheme=self.stepper.name, linear_solver=self.solver, version=__version__,
             case=self.case.case.name, kind=self.kind, bed_law=self.bed.name, t_end=self.t,
@@ -473,8 +467,6 @@ class Simulation:
         if stopped not in (None, "kinetic_energy"):
             raise SimulationError(f"checkpoint: stopped_by = {stopped!r} is not a stop")
         self.stopped_by = stopped
-        if stopped is not None:
-            self.loop.end = self.t
 
     def release_caches(self) -> None:
         """Forget what a resumed run would not have (the solver's cached analysis)."""
@@ -504,41 +496,15 @@ class Simulation:
                                   f"at t = {self.t:.6g} s (largest velocity dof "
                                   f"{np.abs(self.x[:nu]).max():.3g} m/s): the run blew up")
 
-    def check_kinetic_energy(self, _=None) -> None:
-        """time.stop_kinetic_energy = f (a callback after each step, before the outputs): at
-        an output time, if the kinetic energy stayed below f × its peak so far at every step
-        since the previous output time, the loop's end becomes now, so the run finishes here
-        with its outputs as at time.end (summary.json: details.stopped_by)."""
-        out = self.loop.callbacks.get("outputs")
-        if out is not None and self.t < out.schedule.next_time * (1 - LANDING_RTOL):
-            return                                  # not an output time
-        s, f = self.surface, self.case.time.stop_kinetic_energy
-        if s.restart_kinetic_energy_window() < f * s.kinetic_energy_peak:
-            self.stopped_by = "kinetic_energy"
-            self.loop.end = self.t
 
-    # ---------------------------------------------------------------------- loop
-    def run(self, out_dir: str | Path | None = None, progress=None, force: bool = False,
-            resume: bool = False) -> dict:
-        """Run to case.time.end; write outputs to ``out_dir`` (if given); return the summary.
-
-        Outputs at t = k·output.every (steps are shortened to hit them) and at the end;
-        checkpoints at every output time or every output.checkpoint_every seconds.
-        ``resume=True`` continues from the checkpoint in ``out_dir`` and gives the same
-        outputs as an uninterrupted run.  Ctrl-C stops at the end of the current step, writes
-        outputs and a checkpoint and raises KeyboardInterrupt; a failure raises
-        SimulationError after writing the outputs so far.  Either way summary.json says
-        "interrupted" or "failed" (see :func:`femchute.writers.run_loop`).
-        """
-        return run_loop(self, out_dir, loop=self.loop, progress=progress, force=force,
-                        resume=resume)
-
-
-def run_case(case: Case, out_dir, quiet: bool = True, force: bool = False,
-             resume: bool = False) -> dict:
-    """Build and run a case, writing the run directory; returns the summary."""
-    from .progress import Progress
-    sim = build(case)
-    return sim.run(out_dir, progress=None if quiet else Progress(case), force=force,
-                   resume=resume)
-
+def __getattr__(name):
+    """``femchute.simulation.run_case`` (and ``run_simulation``), deprecated: the run lives
+    in :mod:`femchute.run` (read from there on first use; the model imports nothing else of
+    it).  Kept for the scripts that import it from here."""
+    if name in ("run_case", "run_simulation"):
+        import warnings
+        warnings.warn(f"femchute.simulation.{name} is femchute.run.{name}; import it from "
+                      "there", DeprecationWarning, stacklevel=2)
+        from . import run
+        return getattr(run, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from .cases import CaseError, load_case, split_assignment
-from .io import RunDirectory, RunDirectoryError, make_output_directory
+from .rundir import RunDirectory, RunDirectoryError, make_output_directory
 from .rundir_lock import RunLock
 from .scales import H_REF, Scales  # noqa: F401 - H_REF: the depth scale of the *_hat columns
 
@@ -372,7 +372,8 @@ def _directory_result(out: Path, case=None) -> dict:
 def _run_variant(case_path: str, overrides: list[str], out_dir: str, name: str) -> dict:
     """:func:`run_variant` of a worker that was not stopped."""
     _limit_threads()
-    from .simulation import SimulationError, run_case
+    from .loop import SimulationError
+    from .run import run_case
     out = Path(out_dir)
     message = ""
     try:
@@ -409,7 +410,7 @@ def variant_case(case_path, overrides: list[str], name: str):
 
 
 def _write_table(path: Path, keys: list[str], rows: list[dict]) -> None:
-    from .io import atomic_write
+    from .rundir import atomic_write
     cols = ["variant", *keys, *SCALAR_COLUMNS, "dir", "message"]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

@@ -1,5 +1,6 @@
-"""The run directory and the scheduled run: case.toml, summary.json, the CSV tables,
-fields.xdmf/.h5, checkpoint.npz, run.log and the lock run.lock (docs/outputs.md).
+"""The writer of a run directory: case.toml, summary.json, the CSV tables, fields.xdmf/.h5,
+checkpoint.npz, run.log and the lock run.lock (docs/outputs.md; the names are those of
+:mod:`femchute.rundir`; how a run proceeds is :mod:`femchute.run`).
 
 The writers read only a model's public outputs, so the FEM simulation and the FD reference
 share them.  A model has ``case``, ``t``, ``steps``, ``dt_last``, ``timings`` (dict of
@@ -30,13 +31,15 @@ from . import __version__
 from .cases import CaseError, case_to_toml
 from .checkpoint import (CHECKPOINT_NAME, FORMAT, LEGACY_NAMES, CheckpointError,
                          read_checkpoint, verify, write_checkpoint)
-from .io import (PROFILE_COLUMNS, STATION_COLUMNS, TIMESERIES_COLUMNS, FieldWriter,
-                 RunDirectoryError, Table, atomic_write, make_output_directory, open_append,
-                 prepare_run_directory, remove_run_files, write_json)
-from .loop import SimulationError, StopRequested, TimeInterval, TimeLoop, sigint_deferred
+from .loop import SimulationError
+from .rundir import (CASE_FILE, PROFILE_COLUMNS, PROFILES_FILE, RUN_LOG_FILE, STATION_COLUMNS,
+                     STATIONS_FILE, SUMMARY_FILE, TIMESERIES_COLUMNS, TIMESERIES_FILE,
+                     FieldWriter, RunDirectoryError, Table, atomic_write,
+                     make_output_directory, make_summary, open_append, prepare_run_directory,
+                     remove_run_files, write_json)
 from .rundir_lock import RunLock
 
-__all__ = ["RunWriter", "run_loop", "make_loop", "default_output_dir", "CHECKPOINT_FORMAT",
+__all__ = ["RunWriter", "default_output_dir", "CHECKPOINT_FORMAT",
            "CHECKPOINT_NAME"]
 
 log = logging.getLogger(__name__)
@@ -68,7 +71,7 @@ def _os_message(exc: OSError) -> str:
 
 class _QuietFileHandler(logging.StreamHandler):
     """A handler appending to a file opened without following a link planted under its name
-    (:func:`femchute.io.open_append`); it drops a record it cannot write (a full disk)
+    (:func:`femchute.rundir.open_append`); it drops a record it cannot write (a full disk)
     instead of printing a traceback: the run's own error message says what failed."""
 
     def __init__(self, path: Path):
@@ -115,7 +118,7 @@ def _no_checkpoint_restart(directory: Path) -> bool:
     stopped before it wrote one: no summary.json, or one of 0 steps not finished."""
     import json
     try:
-        summary = json.loads((directory / "summary.json").read_text())
+        summary = json.loads((directory / SUMMARY_FILE).read_text())
     except FileNotFoundError:
         return True
     except (OSError, ValueError):
@@ -129,12 +132,16 @@ class RunWriter:
 
     Opening it takes the lock, then: a new run refuses a directory holding a run (unless
     ``force``) and removes what an earlier one wrote; ``resume`` reads and verifies the
-    checkpoint and loads it into the model and the tables (``counters``: the loop's), and
+    checkpoint and loads it into the model and the tables (``counters``: the positions of the
+    schedules of ``loop``, checked against them, :meth:`femchute.loop.Schedule.state`), and
     nothing in the directory changes before that has succeeded.  Errors are one-line
     RunDirectoryErrors (CheckpointError for a checkpoint)."""
 
-    def __init__(self, model, out_dir, force=False, resume=False, series_every_step=True):
+    def __init__(self, model, out_dir, force=False, resume=False, series_every_step=True,
+                 loop=None):
         self.model = model
+        #: the time loop whose schedules a checkpoint's positions are checked against
+        self.loop = loop
         self.series_every_step = series_every_step
         self.dir = Path(out_dir)
         self.counters: dict | None = None
@@ -150,7 +157,8 @@ class RunWriter:
         self.wall0 = time.perf_counter()
         self.profiles = Table(PROFILE_COLUMNS)
         self.stations = Table(STATION_COLUMNS)
-        self.series = Table(getattr(model, "series_columns", TIMESERIES_COLUMNS))
+        self.series = Table(TIMESERIES_COLUMNS + tuple(getattr(model, "extra_series_columns",
+                                                               ())))
         self.lock = RunLock(self.dir if resume else make_output_directory(self.dir)).acquire()
         try:
             keep = self._open(force, resume)
@@ -158,8 +166,8 @@ class RunWriter:
                                        keep=keep, run_id=self.run_id,
                                        until=self.checkpoint_t)
                            if model.case.output.fields else None)
-            atomic_write(self.dir / "case.toml", case_to_toml(model.case))
-            self.run_log = _RunLog(self.dir / "run.log")
+            atomic_write(self.dir / CASE_FILE, case_to_toml(model.case))
+            self.run_log = _RunLog(self.dir / RUN_LOG_FILE)
             if self.counters is None:
                 self._log_header()
                 self.log("start")
@@ -188,7 +196,7 @@ class RunWriter:
         path = self.dir / CHECKPOINT_NAME
         if path.is_file():
             meta, state = read_checkpoint(path)
-            verify(meta, self.model.case, path, self.dir / "case.toml")
+            verify(meta, self.model.case, path, self.dir / CASE_FILE)
             keep = self._restore(path, meta, state)
             self._check_identity(path, meta)
             remove_run_files(self.dir, temporary_only=True)
@@ -256,18 +264,20 @@ class RunWriter:
         if self.fields is not None:
             self.fields.write(m.t, *m.fields())
         wall = time.perf_counter() - self.wall0
-        write_json(self.dir / "summary.json", self._summary(m.summary("running", "", wall)))
+        write_json(self.dir / SUMMARY_FILE,
+                   self._summary(make_summary(**m.summary("running", "", wall))))
         m.timings["diagnostics"] += t1 - t0
         m.timings["output"] += time.perf_counter() - t1
 
     def _write_tables(self) -> None:
-        self.profiles.write(self.dir / "profiles.csv")
-        self.stations.write(self.dir / "stations.csv")
-        self.series.write(self.dir / "timeseries.csv")
+        self.profiles.write(self.dir / PROFILES_FILE)
+        self.stations.write(self.dir / STATIONS_FILE)
+        self.series.write(self.dir / TIMESERIES_FILE)
 
     # ------------------------------------------------------------- checkpoints
     def checkpoint(self, counters: dict) -> None:
-        """checkpoint.npz (atomic): model state, loop counters, the tables so far and the
+        """checkpoint.npz (atomic): model state, the schedules' positions (``counters``:
+        :meth:`femchute.loop.TimeLoop.schedule_states`), the tables so far and the
         number of field steps written (:mod:`femchute.checkpoint`)."""
         m = self.model
         state = {"sim": m.state(),
@@ -288,8 +298,7 @@ class RunWriter:
         a CheckpointError when its structure does not fit; returns its field steps."""
         try:
             loop, fields = meta["loop"], meta["fields_written"]
-            if not (isinstance(loop, dict) and all(type(v) in (int, float) for v in
-                                                   loop.values()) and type(fields) is int):
+            if not isinstance(loop, dict) or type(fields) is not int:
                 raise ValueError("bad loop counters")
             if not isinstance(state, dict) or set(state) != {"sim", "tables"}:
                 raise ValueError("not the state of a run")
@@ -302,6 +311,8 @@ class RunWriter:
                                  "model's")
             _conforms(fresh, state["sim"], newer)
             _check_position(meta, state, self.model.case)
+            if self.loop is not None:
+                self.loop.check_schedule_states(loop, float(meta["t"]))
             if fields < 0 or fields > _output_times(state["tables"]["profiles"]):
                 raise ValueError(f"fields_written = {fields} is not a count of the "
                                  "checkpoint's output times")
@@ -338,8 +349,8 @@ class RunWriter:
             return
         found = []
         try:
-            summary = json.loads((self.dir / "summary.json").read_text())
-            found.append(("summary.json", summary.get("run_id")))
+            summary = json.loads((self.dir / SUMMARY_FILE).read_text())
+            found.append((SUMMARY_FILE, summary.get("run_id")))
         except (OSError, ValueError, AttributeError):
             pass
         h5 = self.dir / FieldWriter.H5
@@ -368,8 +379,8 @@ class RunWriter:
     def resume(self) -> None:
         """Start of a resumed run: the tables and summary.json of the checkpoint's state."""
         self._write_tables()
-        write_json(self.dir / "summary.json",
-                   self._summary(self.model.summary("running", "", 0.0)))
+        write_json(self.dir / SUMMARY_FILE,
+                   self._summary(make_summary(**self.model.summary("running", "", 0.0))))
         self.log("resume from checkpoint")
 
     def close(self, summary: dict | None, write_tables: bool = True) -> str | None:
@@ -391,7 +402,7 @@ class RunWriter:
                     summary.update(status="failed", message=errors[0])
                 self._summary(summary)
                 try:
-                    write_json(self.dir / "summary.json", summary)
+                    write_json(self.dir / SUMMARY_FILE, summary)
                 except OSError as exc:
                     errors.append(_os_message(exc))
                 self.log(summary["status"], wall_s=f"{summary['wall_time_s']:.2f}",
@@ -472,10 +483,10 @@ def _finite_number(v) -> bool:
 
 
 def _check_position(meta: dict, state: dict, case) -> None:
-    """A ValueError when a checkpoint's time, step count or loop counters are out of range:
-    a time that is not finite, negative or past the case's end (checked by verify), a step
-    count that is not a non-negative int, times or counts of the state that differ from
-    meta's, schedules whose position does not follow its time."""
+    """A ValueError when a checkpoint's time or step count is out of range: a time that is
+    not finite, negative or past the case's end (checked by verify), a step count that is not
+    a non-negative int, times or counts of the state that differ from meta's (the schedules'
+    positions: :meth:`femchute.loop.TimeLoop.check_schedule_states`)."""
     t, steps, sim = meta.get("t"), meta.get("steps"), state["sim"]
     if not _finite_number(t) or t < 0:
         raise ValueError(f"time t = {t!r} is not a finite time >= 0")
@@ -485,22 +496,6 @@ def _check_position(meta: dict, state: dict, case) -> None:
         raise ValueError(f"state time {sim['t']!r} differs from t = {t!r}")
     if isinstance(sim, dict) and "steps" in sim and sim["steps"] != steps:
         raise ValueError(f"state steps {sim['steps']!r} differs from steps = {steps!r}")
-    loop = meta["loop"]
-    known = {f"{p}_{key}" for key, _ in _SCHEDULES for p in ("k",)} | \
-        {f"{key}_interval" for key, _ in _SCHEDULES}
-    if set(loop) - known:
-        raise ValueError(f"loop counters {sorted(set(loop) - known)} unknown")
-    for key, _ in _SCHEDULES:
-        k, interval = loop.get(f"k_{key}"), loop.get(f"{key}_interval")
-        if k is None and interval is None:
-            continue
-        if type(k) is not int or not _finite_number(interval) or interval <= 0 or \
-                not 1 <= k <= 2 ** 53:
-            raise ValueError(f"loop counter k_{key} = {k!r}, interval {interval!r}")
-        tol = 1e-9 * max(abs(t), interval)
-        if not (k - 1) * interval <= t + tol or not k * interval > t - tol:
-            raise ValueError(f"loop counter k_{key} = {k} (next time {k * interval:.6g} s) "
-                             f"does not follow t = {t:.6g} s")
 
 
 def _output_times(profiles) -> int:
@@ -514,146 +509,3 @@ def _slots(case) -> int:
     :data:`FIELD_SLOTS_MAX`."""
     from .estimate import output_count
     return max(1, min(output_count(case.time.end, case.output.every), FIELD_SLOTS_MAX))
-
-
-def _add_writers(loop, writer, progress, series_every_step, checkpoints) -> None:
-    """Add the run directory's callbacks to ``loop``, after those it has (the guards): the
-    timeseries row, the outputs, the checkpoint and the progress bar."""
-    case = loop.model.case
-    if writer is not None and series_every_step:
-        loop.add_callback("timeseries", writer.record_step)
-    loop.add_callback("outputs", writer.output if writer else (lambda _: None),
-                      TimeInterval(case.output.every), at_end=True)
-    if writer is not None and checkpoints:
-        loop.add_callback("checkpoint", lambda _: writer.checkpoint(_counters(loop)),
-                          TimeInterval(case.output.checkpoint_every or case.output.every,
-                                       aligned=False))
-    if progress is not None:
-        loop.add_callback("progress", lambda m: progress.update(m.t, loop.end, m.dt_last,
-                                                                m.steps))
-
-
-def make_loop(model, guards=(), step_errors=()) -> TimeLoop:
-    """A time loop to the case's end time with the guards as its first callbacks."""
-    case = model.case
-    loop = TimeLoop(model, case.time.end, dt_min=case.time.dt_min, step_errors=step_errors)
-    for guard in guards:
-        loop.add_callback(getattr(guard, "__name__", repr(guard)), guard)
-    return loop
-
-
-_SCHEDULES = (("out", "outputs"), ("ck", "checkpoint"))
-
-
-def _counters(loop) -> dict:
-    """The schedules' positions and intervals (a checkpoint's part)."""
-    out = {}
-    for key, name in _SCHEDULES:
-        if name in loop.callbacks:
-            schedule = loop.callbacks[name].schedule
-            out[f"k_{key}"] = schedule.index
-            out[f"{key}_interval"] = schedule.interval
-    return out
-
-
-def _set_counters(loop, counters: dict, t: float) -> None:
-    """Put the schedules where a checkpoint had them; a schedule whose interval changed
-    (``--resume --set output.every=...``) continues at its first time after ``t``."""
-    for key, name in _SCHEDULES:
-        if name not in loop.callbacks:
-            continue
-        schedule = loop.callbacks[name].schedule
-        if counters.get(f"{key}_interval") == schedule.interval and f"k_{key}" in counters:
-            schedule.index = int(counters[f"k_{key}"])
-            continue
-        schedule.index = max(1, int(t / schedule.interval))
-        while schedule.index * schedule.interval <= t * (1 + 1e-12):
-            schedule.index += 1
-
-
-def _start(loop, writer, series_every_step: bool, checkpoints: bool) -> None:
-    """The first outputs of a run and its checkpoint at t = 0, or the resumed state's."""
-    if writer is None:
-        return
-    if writer.counters is not None:
-        _set_counters(loop, writer.counters, loop.model.t)
-        writer.resume()
-        return
-    if series_every_step:
-        writer.record_step()
-    writer.output()
-    if checkpoints:
-        writer.checkpoint(_counters(loop))
-
-
-def _outcome(exc: BaseException, model, out_dir, writer) -> tuple[str, str, bool]:
-    """(status, message, tables consistent) of a run stopped by ``exc``."""
-    resume = f"resume with femchute run --resume {out_dir}"
-    if isinstance(exc, StopRequested):
-        return "interrupted", (f"interrupted at t = {model.t:.6g} s, step {model.steps}; "
-                               f"{resume}"), True
-    if isinstance(exc, KeyboardInterrupt):
-        last = writer.checkpoint_t if writer is not None else None
-        where = (f"; {resume} (from its checkpoint at t = {last:.6g} s)" if last is not None
-                 else "")
-        return "interrupted", f"interrupted in the middle of a step{where}", False
-    if isinstance(exc, SimulationError):
-        return "failed", str(exc), True
-    if isinstance(exc, OSError):
-        return "failed", _os_message(exc), True
-    return "failed", f"{type(exc).__name__}: {' '.join(str(exc).split())[:300]}", True
-
-
-def run_loop(model, out_dir=None, loop=None, guards=(), progress=None, force=False,
-             resume=False, series_every_step=True, step_errors=(), checkpoints=True) -> dict:
-    """Run ``model`` to its case's end time with the run directory's writers; return the
-    summary.  ``loop``: the model's time loop (its callbacks run first), else one made by
-    :func:`make_loop` with ``guards`` (callbacks that raise SimulationError to stop) and
-    ``step_errors``; ``series_every_step``: a timeseries row per step (else per output time);
-    ``checkpoints``: write checkpoint.npz at t = 0 and on schedule (the model supports
-    ``state``/``load_state``; not at an end that is not on schedule: the step that lands on it
-    is shortened, and a run extended from there would differ from an uninterrupted one).
-    Ctrl-C once: outputs and a checkpoint after the step, then StopRequested; twice:
-    KeyboardInterrupt at once, no checkpoint; a failure (an OSError too): the outputs so far,
-    then SimulationError; summary.json says "interrupted" or "failed" where it can be written
-    (Ctrl-C during these last writes is held back)."""
-    loop = loop if loop is not None else make_loop(model, guards, step_errors)
-    writer = (RunWriter(model, out_dir, force, resume, series_every_step)
-              if out_dir is not None else None)
-    wall0 = time.perf_counter()
-    if writer is not None:
-        writer.wall0 = wall0
-    try:
-        _add_writers(loop, writer, progress, series_every_step, checkpoints)
-        _start(loop, writer, series_every_step, checkpoints)
-        loop.run()
-    except BaseException as exc:
-        status, message, consistent = _outcome(exc, model, out_dir, writer)
-        with sigint_deferred():
-            if isinstance(exc, StopRequested) and writer is not None and checkpoints:
-                try:
-                    writer.checkpoint(_counters(loop))
-                except OSError as err:
-                    message += f" (the checkpoint could not be written: {_os_message(err)})"
-            _close(writer, progress, model, status, message, wall0, consistent)
-        if isinstance(exc, OSError):
-            raise SimulationError(message) from exc
-        raise
-    with sigint_deferred():
-        summary, error = _close(writer, progress, model, "finished", "", wall0, True)
-    if error is not None:
-        raise SimulationError(error)
-    return summary
-
-
-def _close(writer, progress, model, status, message, wall0, consistent):
-    """Close the progress bar and the run directory; (summary, first write error)."""
-    if progress is not None:
-        progress.close()
-    try:
-        summary = model.summary(status, message, time.perf_counter() - wall0)
-    except Exception as exc:            # a state left half-done by an interrupt
-        log.debug("no summary: %s", exc)
-        summary = None
-    error = writer.close(summary, write_tables=consistent) if writer is not None else None
-    return summary, error

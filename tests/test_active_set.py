@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from femchute.run import run_simulation, simulation_loop
 from femchute.basal import CoulombStick
 from femchute.cases import load_case
 from femchute.cutcell import fluid_region
@@ -90,11 +91,12 @@ def test_a_stick_step_ends_with_the_solution_of_its_final_states():
     case = load_case(CASES / "paper" / "coulomb-d25-coarse.toml",
                      ["discretisation.surface='cut-cell'", "basal.coulomb_model='stick'"])
     sim = build(case)
+    loop = simulation_loop(sim)
     for _ in range(200):
         x_old, region = sim.x.copy(), sim.surface.fluid_cells()
         cache = sim.disc.cache_state()          # the scatter map the step's assembly used
         solves = sim.solves
-        sim.time_step(sim.stable_dt())
+        loop.time_step(sim.stable_dt())
         if sim.solves - solves > 1 and sim.courant_retries == 0:
             break
     else:
@@ -232,7 +234,7 @@ def test_a_cycling_chute_counts_its_cycles_and_keeps_them_in_checkpoints(tmp_pat
                      ["discretisation.surface='cut-cell'", "basal.coulomb_model='stick'",
                       "time.end=0.25"])
     sim = build(case)
-    summary = sim.run(tmp_path / "run")
+    summary = run_simulation(sim, tmp_path / "run")
     cycles = summary.get("details", {}).get("active_set_cycles", 0)
     assert cycles == sim.active_set_cycles > 0
     assert summary["active_set_unconverged_steps"] == 0
@@ -250,7 +252,7 @@ def test_a_step_at_the_iteration_limit_is_named_in_run_log(tmp_path):
                      ["discretisation.surface='cut-cell'", "basal.coulomb_model='stick'",
                       "basal.active_set_iterations=1", "time.end=0.05"])
     sim = build(case)
-    summary = sim.run(tmp_path / "run")
+    summary = run_simulation(sim, tmp_path / "run")
     limited = summary["active_set_unconverged_steps"]
     assert summary["status"] == "finished" and limited > 0
     log = (tmp_path / "run" / "run.log").read_text()

@@ -164,11 +164,11 @@ def _kill_at(owner, name, n, after=False, only=None):
             os.kill(os.getpid(), signal.SIGKILL)
         return out
     setattr(owner, name, wrapped)
-import h5py, femchute.io
+import h5py, femchute.rundir
 """
 FLUSH = "_kill_at(h5py.File, 'flush', {}, after=True)"          # a fields step flushed
 CHECKPOINT = "_kill_at(os, 'replace', {}, only='checkpoint.')"  # written, not yet renamed
-TABLE = "_kill_at(femchute.io.Table, 'write', {})"              # an output's tables
+TABLE = "_kill_at(femchute.rundir.Table, 'write', {})"              # an output's tables
 KILL_POINTS = {
     "start-up": FLUSH.format(1),                 # the first fields step, before a checkpoint
     "in-a-fields-step": FLUSH.format(5),         # flushed, not yet listed in fields.xdmf
@@ -230,7 +230,7 @@ def test_an_h5_step_in_progress_leaves_the_listed_steps_intact(tmp_path):
     space no listed step uses (the bytes outside the datasets' values stay as created)."""
     import h5py
 
-    from femchute.io import FieldWriter
+    from femchute.rundir import FieldWriter
     pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
     w = FieldWriter(tmp_path, pts, np.array([[0, 1, 2, 3]]), slots=4)
     w.write(0.0, {"u": np.zeros(4)}, {"fluid": np.ones(1)})
@@ -387,7 +387,7 @@ def test_the_checkpoint_is_plain_data(tmp_path):
     with zipfile.ZipFile(out / "checkpoint.npz") as zf:
         assert all(n == "meta.json" or n.endswith(".npy") for n in zf.namelist())
     meta, state = read_checkpoint(out / "checkpoint.npz")
-    assert meta["format"] == 3 and len(meta["case_sha256"]) == 64
+    assert meta["format"] == 4 and len(meta["case_sha256"]) == 64
     assert meta["t"] == state["sim"]["t"] == pytest.approx(0.05, abs=1e-12)
     assert meta["fields_written"] == 6 and meta["steps"] == 50
     assert isinstance(state["sim"]["x"], np.ndarray)
@@ -435,7 +435,7 @@ def test_debug_adds_the_traceback(tmp_path, capsys):
 
 @pytest.mark.parametrize("what", ["csv", "everything"])
 def test_a_full_disk_fails_the_run_in_one_line(tmp_path, capsys, monkeypatch, what):
-    import femchute.io as fio
+    import femchute.rundir as fio
     real = fio.atomic_write
     calls = {"n": 0}
 

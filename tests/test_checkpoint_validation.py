@@ -100,7 +100,7 @@ def _set(key, value):
 
 def _loop(key, value):
     def change(meta):
-        meta["loop"][key] = value
+        meta["loop"]["outputs"][key] = value
     return change
 
 
@@ -111,10 +111,10 @@ def _loop(key, value):
     (_set("t", -1.0), "not a finite time"),
     (_set("steps", -3), "steps"),
     (_set("t", 0.0123), "differs"),
-    (_loop("k_out", -5), "k_out"),
-    (_loop("k_out", 10 ** 6), "k_out"),
-    (_loop("out_interval", 0.0), "k_out"),
-    (_loop("k_out", 1.5), "k_out"),
+    (_loop("index", -5), "outputs schedule"),
+    (_loop("index", 10 ** 6), "outputs schedule"),
+    (_loop("interval", 0.0), "outputs schedule"),
+    (_loop("index", 1.5), "outputs schedule"),
 ], ids=["fields-negative", "fields-beyond", "t-nan", "t-negative",
         "steps-negative", "t-not-the-state's", "k-negative", "k-far", "interval-zero",
         "k-float"])

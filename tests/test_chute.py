@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation, simulation_loop
 from femchute.cases import load_case
-from femchute.io import read_csv
+from femchute.rundir import read_csv
 from femchute.markers import Injector, MarkerSet
 from femchute.simulation import build
 from test_run_outputs import check_run_directory
@@ -75,7 +76,7 @@ def long_coarse_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("chute") / "run"
     case = load_case(COARSE, [f"time.end={3.5 * T}"])
     sim = build(case)
-    summary = sim.run(out)
+    summary = run_simulation(sim, out)
     return case, sim, summary, out
 
 
@@ -129,9 +130,10 @@ def test_the_courant_guard_judges_the_step_by_the_positions_it_moved():
     step's Courant number stays ≤ 1."""
     case = load_case(ROOT / "cases" / "paper" / "coulomb-d35.toml", ["time.end=0.25"])
     sim = build(case)
+    loop = simulation_loop(sim)
     worst = 0.0
     while sim.t < 0.25 - 1e-12:
-        sim.time_step(min(sim.stable_dt(), 0.25 - sim.t))
+        loop.time_step(min(sim.stable_dt(), 0.25 - sim.t))
         worst = max(worst, sim.step_courant or 0.0)
     assert sim.steps > 38
     assert worst <= 1.0

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from femchute.cli import main
-from femchute.io import RunDirectory
+from femchute.rundir import RunDirectory
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYER = ROOT / "cases" / "verification" / "stick-layer.toml"

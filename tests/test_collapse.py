@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation, simulation_loop
 from femchute.cases import CaseError, load_case
-from femchute.io import read_run
+from femchute.rundir import read_run
 from femchute.simulation import build
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,7 +27,7 @@ def stopped_run(tmp_path_factory):
     case = load_case(CASES / "column-collapse.toml", ["time.stop_kinetic_energy=1e-2",
                                                             "time.end=1.0"])
     sim = build(case)
-    summary = sim.run(out)
+    summary = run_simulation(sim, out)
     return case, sim, summary, read_run(out)
 
 
@@ -101,9 +102,10 @@ def test_kinetic_energy_of_a_sliding_plug_is_half_rho_volume_u_squared():
     to 1e-4 (measured: 2e-5, the plug's small shear)."""
     case = load_case(CASES / "coulomb-slide.toml", ["material.density=2000.0"])
     sim = build(case)
+    loop = simulation_loop(sim)
     h = case.initial.depth
     for _ in range(5):
-        sim.time_step(sim.loop.aligned_dt(sim.stable_dt()))
+        loop.time_step(loop.aligned_dt(sim.stable_dt()))
         um = sim.diagnostics.profiles(sim.x, np.array([0.02]), np.array([h]))["u_mean"][0]
         exact = 0.5 * 2000.0 * sim.markers.volume * um ** 2
         assert sim.surface.kinetic_energy == pytest.approx(exact, rel=1e-4)
@@ -115,7 +117,7 @@ def test_without_the_key_the_run_goes_to_its_end():
     case = load_case(CASES / "still-pool.toml", ["time.end=0.01"])
     assert case.time.stop_kinetic_energy is None
     sim = build(case)
-    summary = sim.run()
+    summary = run_simulation(sim)
     assert summary["t_end"] == pytest.approx(0.01)
     assert "stopped_by" not in summary.get("details", {})
     assert sim.stopped_by is None
@@ -124,7 +126,7 @@ def test_without_the_key_the_run_goes_to_its_end():
 def test_a_key_that_is_never_met_ends_at_the_end_time():
     sim = build(load_case(CASES / "column-collapse.toml",
                           ["time.stop_kinetic_energy=1e-9", "time.end=0.1"]))
-    summary = sim.run()
+    summary = run_simulation(sim)
     assert summary["t_end"] == pytest.approx(0.1)
     assert summary["details"]["stopped_by"] == "end"
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from femchute.io import SUMMARY_KEYS, SUMMARY_OPTIONAL_KEYS, RunDirectory, check_summary
+from femchute.rundir import SUMMARY_KEYS, SUMMARY_OPTIONAL_KEYS, RunDirectory, check_summary
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE = ROOT / "cases" / "verification" / "fd-layer-coulomb.toml"

@@ -87,7 +87,7 @@ def test_converge_command_on_a_tiny_chute(tmp_path, capsys):
     assert text.startswith("quantity,kind,level0,level1,p,")
     assert "h_channel_mean,scalar" in text and "L2(h),l2" in text
     assert "u_base_x25,station" in text and "gamma_mean_x75,station" in text
-    from femchute.io import RunDirectory
+    from femchute.rundir import RunDirectory
     last = RunDirectory(out / "level-1").rows_at("profiles")
     with open(out / "levels.csv") as f:
         row = list(csv.DictReader(f))[1]

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation, simulation_loop
 from femchute.cases import load_case
 from femchute.loop import SimulationError
 from femchute.simulation import Simulation, build
@@ -22,14 +23,15 @@ CUT = ["discretisation.surface='cut-cell'", "basal.coulomb_model='stick'", "time
 
 def _courant_numbers(sim):
     out = []
-    sim.add_callback("courant", lambda m: out.append(m.dt_last * m.courant_rate()))
-    return out
+    loop = simulation_loop(sim)
+    loop.add_callback("courant", lambda m: out.append(m.dt_last * m.courant_rate()))
+    return loop, out
 
 
 def test_a_step_that_breaks_the_courant_bound_is_repeated_shorter(tmp_path):
     sim = build(load_case(CASE, CUT))
-    courant = _courant_numbers(sim)
-    summary = sim.run(tmp_path / "run", force=True)
+    loop, courant = _courant_numbers(sim)
+    summary = run_simulation(sim, tmp_path / "run", force=True, loop=loop)
     assert summary["status"] == "finished"
     assert summary["details"]["courant_retries"] >= 1
     assert max(courant) <= 1.0
@@ -50,7 +52,7 @@ def test_without_the_repetition_the_guard_stops_the_same_run(tmp_path, monkeypat
     repetition would have repeated, with the same number."""
     import re
     sim = build(load_case(CASE, CUT))
-    sim.run(tmp_path / "with", force=True)
+    run_simulation(sim, tmp_path / "with", force=True)
     note = re.search(r"step 2 at t = \S+ s: Courant number (\S+) > 1 with dt",
                      (tmp_path / "with" / "run.log").read_text())
     assert note is not None
@@ -58,7 +60,7 @@ def test_without_the_repetition_the_guard_stops_the_same_run(tmp_path, monkeypat
     sim = build(load_case(CASE, CUT))
     with pytest.raises(SimulationError,
                        match=rf"Courant number {re.escape(note.group(1))} > 1 after step 2"):
-        sim.run(tmp_path / "without", force=True)
+        run_simulation(sim, tmp_path / "without", force=True)
 
 
 def test_the_count_of_repeated_steps_survives_a_resume(tmp_path):

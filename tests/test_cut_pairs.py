@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation, simulation_loop
 from femchute.cases import load_case
 from femchute.cutcell import _cut_rule, fluid_region, multivalued_columns, triangle_rules
 from femchute.discretisation import TaylorHoodQ2Q1, get_scheme, schemes
@@ -86,7 +87,7 @@ def test_triangle_rules_split_the_cut_rule_along_the_diagonal():
 def _run(name, scheme, *overrides):
     sim = build(load_case(CASES / f"{name}.toml",
                           [f"discretisation.scheme='{scheme}'", *overrides]))
-    sim.run()
+    run_simulation(sim)
     return sim
 
 
@@ -119,10 +120,11 @@ def test_every_pair_slides_the_coulomb_layer_with_the_exact_acceleration(scheme)
     """Mean acceleration g (sin ζ − tan δ cos ζ) and p_bed = g cos ζ h within 0.5 %
     (measured: 1e-6 or better for every pair)."""
     sim = build(load_case(CASES / "coulomb-slide.toml", [f"discretisation.scheme='{scheme}'"]))
+    loop = simulation_loop(sim)
     zeta, delta, h = math.radians(45.0), math.radians(25.0), 0.00874
     ts, um = [0.0], [1.0]
     while sim.t < 0.05 - 1e-12:
-        sim.time_step(sim.loop.aligned_dt(sim.stable_dt()))
+        loop.time_step(loop.aligned_dt(sim.stable_dt()))
         ts.append(sim.t)
         um.append(sim.diagnostics.profiles(sim.x, np.array([0.02]),
                                            np.array([h]))["u_mean"][0])
@@ -198,7 +200,7 @@ def test_a_collapse_with_marker_fractions_runs_stops_and_keeps_its_mass(tmp_path
     case = load_case(CASES / "column-collapse.toml",
                      ["discretisation.overhang='marker-fraction'"])
     sim = build(case)
-    summary = sim.run(tmp_path / "run")
+    summary = run_simulation(sim, tmp_path / "run")
     assert summary["status"] == "finished"
     assert sim.mass_balance()["error"] == pytest.approx(0.0, abs=1e-15)
     assert summary["x_front"] > 3 * 0.05

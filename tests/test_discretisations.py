@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from skfem import Basis
 
+from femchute.run import run_simulation
 from femchute.cases import load_case
 from femchute.discretisation import get_scheme, schemes
 from femchute.simulation import build
@@ -257,7 +258,7 @@ def test_short_coarse_chute_run_finishes(name, tmp_path):
                      ["time.end=0.05", f"discretisation.scheme='{name}'",
                       "output.every=0.025"])
     sim = build(case)
-    summary = sim.run(tmp_path / "run")
+    summary = run_simulation(sim, tmp_path / "run")
     assert summary["status"] == "finished" and summary["scheme"] == name
     assert np.all(np.isfinite(sim.x)) and len(sim.active_cells) > 0
     assert np.abs(sim.x[:sim.disc.n_velocity]).max() < 10.0         # m/s: no blow-up

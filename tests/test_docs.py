@@ -66,7 +66,7 @@ def test_api_reference_documents_the_modules(built_html):
     for name in ("femchute.cases.load_case", "femchute.simulation.Simulation",
                  "femchute.discretisation.TaylorHoodQ2Q1", "femchute.basal.CoulombStick",
                  "femchute.stepper.BackwardEuler", "femchute.markers.MarkerSet",
-                 "femchute.diagnostics.Diagnostics", "femchute.io.read_csv"):
+                 "femchute.diagnostics.Diagnostics", "femchute.rundir.read_csv"):
         assert f'id="{name}"' in html, name
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from femchute.cases import load_case
-from femchute.io import (PROFILE_COLUMNS, STATION_COLUMNS, TIMESERIES_COLUMNS, check_summary,
+from femchute.rundir import (PROFILE_COLUMNS, STATION_COLUMNS, TIMESERIES_COLUMNS, check_summary,
                          read_csv)
 from verification import run_fd
 

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation, simulation_loop
 from femchute.cases import CaseError, load_case
 from femchute.cutcell import FluidRegion
 from femchute.grading import grid_lines, mesh_lines, refine_cells, segment_lines
@@ -268,7 +269,7 @@ def _bed_pressure(sim):
 # the e^-32 transient of the uniform-grid test: the bounds are those of tests/test_cut_pairs.py.
 def test_still_pool_stays_at_rest_with_its_bed_pressure_on_a_graded_mesh():
     sim = _build("still-pool", POOL_GRADING)
-    sim.run()
+    run_simulation(sim)
     assert sim.steps >= 100 and sim.grid.graded
     np.testing.assert_allclose(sim.column_depth(), 0.0437, rtol=1e-12)
     assert np.max(np.abs(sim.x[:sim.disc.n_velocity])) < 1e-8
@@ -278,7 +279,7 @@ def test_still_pool_stays_at_rest_with_its_bed_pressure_on_a_graded_mesh():
 def test_nusselt_film_has_its_surface_velocity_on_a_graded_mesh():
     import math
     sim = _build("nusselt-film", LAYER_GRADING)
-    sim.run()
+    run_simulation(sim)
     h = 0.00874
     exact = G * math.sin(math.radians(10.0)) * h**2 / (2 * 0.01)
     xs = sim.grid.column_centres()
@@ -291,10 +292,11 @@ def test_coulomb_layer_slides_with_the_exact_acceleration_on_a_graded_mesh():
     uniform grid; measured 5e-13 and 5e-14)."""
     import math
     sim = _build("coulomb-slide", LAYER_GRADING)
+    loop = simulation_loop(sim)
     zeta, delta, h = math.radians(45.0), math.radians(25.0), 0.00874
     ts, um = [0.0], [1.0]
     while sim.t < 0.05 - 1e-12:
-        sim.time_step(sim.loop.aligned_dt(sim.stable_dt()))
+        loop.time_step(loop.aligned_dt(sim.stable_dt()))
         ts.append(sim.t)
         um.append(sim.diagnostics.profiles(sim.x, np.array([0.02]), np.array([h]))["u_mean"][0])
     a = np.polyfit(ts[1:], um[1:], 1)[0]
@@ -346,7 +348,7 @@ def test_a_graded_chute_runs_and_writes_its_columns(tmp_path):
     import json
     import subprocess
     import sys
-    from femchute.io import read_csv
+    from femchute.rundir import read_csv
     out = tmp_path / "run"
     args = [sys.executable, "-m", "femchute.cli", "run", str(CHUTE), "--out", str(out),
             "--set", "time.end=0.1", "--set", "output.every=0.05"]

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation
 from femchute.rheology import simple_shear_rate
 from femchute.simulation import build
 
@@ -73,7 +74,7 @@ def test_nusselt_film_time_stepping_reaches_the_exact_profile(make_layer):
     λ = ν(π/2h)² = 9.87 1/s, Δt = 0.02 s, 100 steps: (1.197)^-100 = 1.5e-8 of the start."""
     sim = build(make_layer(time={"end": 2.0, "dt_max": 0.02},
                            geometry={"inclination_deg": 10.0}))
-    sim.run()
+    run_simulation(sim)
     z, pts = depth_points()
     u = sim.disc.velocity_at(sim.x, pts)[:, 0]
     u_exact = G * math.sin(math.radians(10.0)) / NU * (H * z - z ** 2 / 2)

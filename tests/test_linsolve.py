@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from femchute.run import run_simulation
 from femchute import linsolve
 from femchute.discretisation import TaylorHoodQ2Q1
 from femchute.linsolve import LinearSolveError, LinearSolver, resolve_solver, solve
@@ -143,7 +144,7 @@ def test_both_orderings_solve_a_cut_cell_system_and_the_loop_uses_minimum_degree
         seen.clear()
         sim = build(load_case(root / "cases" / "release" / "still-pool.toml",
                               [f"discretisation.surface='{surface}'", "time.end=0.003"]))
-        sim.run()
+        run_simulation(sim)
         assert seen and set(seen) == {expect}
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation, simulation_loop
 from femchute.cases import load_case
 from femchute.loop import EveryStep, SimulationError, TimeInterval, TimeLoop
 from femchute.simulation import build
@@ -81,14 +82,15 @@ def test_a_step_error_is_reported_with_the_time_and_step_it_happened_at():
 
 
 def test_user_callback_runs_in_the_simulation_loop_at_its_times(tmp_path):
-    """A callback added to a Simulation runs in run() on its schedule; the layer's steps are
-    cut to land on it (dt_max = 1e-3, callback every 2.5e-3 s to the end 1e-2 s)."""
+    """A callback added to a simulation's loop runs in the run on its schedule; the layer's
+    steps are cut to land on it (dt_max = 1e-3, callback every 2.5e-3 s to the end 1e-2 s)."""
     case = load_case(ROOT / "cases" / "verification" / "stick-layer.toml",
                      ["time.end=0.01", "time.dt_max=0.001"])
     sim = build(case)
+    loop = simulation_loop(sim)
     seen = []
-    sim.add_callback("probe", lambda s: seen.append(s.t), TimeInterval(2.5e-3))
-    sim.run(tmp_path / "run")
+    loop.add_callback("probe", lambda s: seen.append(s.t), TimeInterval(2.5e-3))
+    run_simulation(sim, tmp_path / "run", loop=loop)
     assert seen == pytest.approx([2.5e-3, 5e-3, 7.5e-3, 1e-2], rel=1e-12)
     assert math.isclose(sim.t, 0.01, rel_tol=1e-12)
 
@@ -127,11 +129,11 @@ def test_the_release_of_the_issue_takes_no_sliver_step(tmp_path):
     """A release with time.end four output intervals and 3.1e-11 s: the last step is an
     ordinary one, its bed pressure that of the steps before, and the final output is at the
     fourth output time."""
-    from femchute.io import read_run
+    from femchute.rundir import read_run
     case = load_case(ROOT / "cases" / "release" / "column-collapse.toml",
                      [f"time.end={END}", f"output.every={EVERY!r}", "mesh.nx=20",
                       "mesh.nz=6"])
-    summary = build(case).run(tmp_path / "run")
+    summary = run_simulation(build(case), tmp_path / "run")
     run = read_run(tmp_path / "run")
     dt = run.timeseries["dt"]
     assert dt[-1] > 0.1 * dt[-2]
@@ -141,3 +143,28 @@ def test_the_release_of_the_issue_takes_no_sliver_step(tmp_path):
     p = run.profiles["p_base"]
     last, before = p[run.profiles["t"] == times[-1]], p[run.profiles["t"] == times[-2]]
     assert np.nanmax(last) < 10 * np.nanmax(before)
+
+
+def _probe_run(out, end, resume=False):
+    """The stick layer to ``end`` with a user's callback every 2e-3 s (steps land on its
+    times; outputs every 5e-3 s: its position is its own, not the outputs')."""
+    case = load_case(ROOT / "cases" / "verification" / "stick-layer.toml",
+                     [f"time.end={end}", "time.dt_max=0.001", "output.every=0.005"])
+    sim = build(case)
+    loop = simulation_loop(sim)
+    seen = []
+    loop.add_callback("probe", lambda s: seen.append(s.t), TimeInterval(2e-3))
+    run_simulation(sim, out, resume=resume, loop=loop)
+    return seen
+
+
+def test_a_users_time_interval_callback_is_restored_on_resume(tmp_path):
+    """Every named callback's schedule is in the checkpoint: a run stopped at t = 0.005 and
+    resumed to 0.01 calls the user's callback at the times of an uninterrupted run (its
+    schedule starting again at index 1 would aim the next step at 2e-3 s, before the time of
+    the checkpoint)."""
+    whole = _probe_run(tmp_path / "whole", 0.01)
+    first = _probe_run(tmp_path / "parts", 0.005)
+    rest = _probe_run(tmp_path / "parts", 0.01, resume=True)
+    assert whole == pytest.approx([2e-3, 4e-3, 6e-3, 8e-3, 1e-2], rel=1e-12)
+    assert first + rest == pytest.approx(whole, rel=1e-12)

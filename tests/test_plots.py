@@ -8,7 +8,7 @@ import pytest
 from femchute import plots
 from femchute.cases import load_case
 from femchute.cli import main
-from femchute.simulation import run_case
+from femchute.run import run_case
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["mesh.nx=20", "mesh.nz=6", "time.end=0.25", "output.every=0.05"]

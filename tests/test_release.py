@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation, simulation_loop
 from femchute.cases import load_case
 from femchute.cutcell import CutQuadrature, FluidRegion, _cut_rule, fluid_region
 from femchute.discretisation import TaylorHoodQ2Q1
@@ -29,7 +30,7 @@ G = 9.81
 
 def _run(name, *overrides):
     sim = build(load_case(CASES / f"{name}.toml", list(overrides)))
-    sim.run()
+    run_simulation(sim)
     return sim
 
 
@@ -90,11 +91,12 @@ def test_coulomb_layer_slides_with_the_exact_acceleration_and_bed_pressure():
     """While it slides: mean acceleration g (sin ζ − tan δ cos ζ) and p_bed = g cos ζ h,
     both within 0.5 % (measured: round-off)."""
     sim = build(load_case(CASES / "coulomb-slide.toml"))
+    loop = simulation_loop(sim)
     zeta, delta, h = math.radians(45.0), math.radians(25.0), 0.00874
     ts, um = [0.0], [1.0]
     xm, hm = np.array([0.02]), np.array([h])
     while sim.t < 0.05 - 1e-12:
-        sim.time_step(sim.loop.aligned_dt(sim.stable_dt()))
+        loop.time_step(loop.aligned_dt(sim.stable_dt()))
         ts.append(sim.t)
         um.append(sim.diagnostics.profiles(sim.x, xm, hm)["u_mean"][0])
     a = np.polyfit(ts[1:], um[1:], 1)[0]
@@ -178,8 +180,8 @@ def test_column_collapse_spreads_comes_to_rest_and_keeps_its_mass(tmp_path):
     outflow: the deposit ends far from x = L)."""
     case = load_case(CASES / "column-collapse.toml")
     sim = build(case)
-    sim.run(tmp_path / "run")
-    from femchute.io import read_run
+    run_simulation(sim, tmp_path / "run")
+    from femchute.rundir import read_run
     p = read_run(tmp_path / "run").profiles
     times = np.unique(p["t"])
 
@@ -197,9 +199,9 @@ def test_column_collapse_spreads_comes_to_rest_and_keeps_its_mass(tmp_path):
 
 def test_release_timeseries_and_summary_carry_the_front_and_the_largest_depth(tmp_path):
     """kind = 'release' adds x_front and h_max to timeseries.csv and summary.json."""
-    from femchute.io import read_run
+    from femchute.rundir import read_run
     sim = build(load_case(CASES / "still-pool.toml", ["time.end=0.01"]))
-    sim.run(tmp_path / "run")
+    run_simulation(sim, tmp_path / "run")
     run = read_run(tmp_path / "run")
     ts = run.timeseries
     assert np.all(ts["h_max"] == pytest.approx(0.0437, rel=1e-12))

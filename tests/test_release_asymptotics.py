@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation, simulation_loop
 from femchute.cases import load_case
-from femchute.io import read_run
+from femchute.rundir import read_run
 from femchute.simulation import build
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,7 +36,7 @@ def _run(name, out, *overrides):
     """Build and run a verification case into ``out`` as the other release tests do; the
     simulation (its final state) and the run directory read back."""
     sim = build(load_case(CASES / f"{name}.toml", list(overrides)))
-    sim.run(out)
+    run_simulation(sim, out)
     return sim, read_run(out)
 
 
@@ -263,8 +264,9 @@ def test_dam_break_initial_acceleration_converges_to_the_potential_flow():
         sim = build(load_case(CASES / "dam-break.toml", [
             "geometry.length=0.1", f"mesh.nx={round(0.1 / dx)}", f"mesh.nz={round(0.06 / dx)}",
             f"time.end={dt}", f"time.dt_max={dt}"]))
+        loop = simulation_loop(sim)
         start = sim.markers.positions.copy()
-        sim.time_step(dt)
+        loop.time_step(dt)
         values.append(sim.disc.velocity_at(sim.x, start).mean(axis=0) / dt)
     values = np.array(values)
     for comp in (0, 1):

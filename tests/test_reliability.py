@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation, simulation_loop
 from femchute.cases import load_case
 from femchute.cli import main
-from femchute.io import atomic_write
+from femchute.rundir import atomic_write
 from femchute.simulation import SimulationError, build
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -120,7 +121,7 @@ def test_non_finite_solution_stops_the_run(tmp_path, monkeypatch):
         return x, info
     monkeypatch.setattr(sim.stepper, "step", poisoned)
     with pytest.raises(SimulationError, match="non-finite solution at t = .* s, step") as err:
-        sim.run(tmp_path / "run")
+        run_simulation(sim, tmp_path / "run")
     assert f"step {calls['step']}" in str(err.value)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     # the finite-solution check is a callback after the step (as Oceananigans' NaNChecker):
@@ -173,11 +174,12 @@ def test_a_non_finite_viscosity_is_named_before_the_solve(scheme):
     import warnings
     from conftest import layer_case
     sim = build(layer_case(discretisation={"scheme": scheme}))
+    loop = simulation_loop(sim)
     sim.stepper.problem.viscosity_of = _nan_viscosity
     with warnings.catch_warnings():
         warnings.simplefilter("error")                 # any warning fails the test
         with pytest.raises(SimulationError) as err:
-            sim.time_step(1e-3)
+            loop.time_step(1e-3)
     message = str(err.value)
     assert message.startswith("non-finite effective viscosity nu_eff (")
     assert "quadrature points, the first " in message and " m:" in message
@@ -191,11 +193,12 @@ def test_a_non_finite_bed_factor_is_named_before_the_solve():
     from conftest import layer_case
     sim = build(layer_case(basal={"law": "coulomb", "coulomb_model": "paper",
                                   "friction_angle_deg": 20.0}))
+    loop = simulation_loop(sim)
     sim.bed.friction = lambda: (lambda xq, ub: np.log(-1.0 - np.abs(ub)))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         with pytest.raises(SimulationError) as err:
-            sim.time_step(1e-3)
+            loop.time_step(1e-3)
     message = str(err.value)
     assert message.startswith("non-finite bed friction factor c_F (")
     assert ", 0) m: the step system was not solved at t = 0.001 s, step 1" in message

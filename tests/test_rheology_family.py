@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import run_simulation
 from femchute.cases import CaseError, load_case, parse_case
 from femchute.cutcell import FluidRegion
 from femchute.discretisation import TaylorHoodQ2Q1
@@ -414,7 +415,7 @@ def test_mu_i_still_pool_stays_at_rest_on_cut_cells():
                       "material.viscosity=1e-4", "material.viscosity_floor='added'",
                       "time.end=0.02"])
     sim = build(case)
-    sim.run()
+    run_simulation(sim)
     assert np.max(np.abs(sim.x[:sim.disc.n_velocity])) < 1e-9
     xs = sim.grid.column_centres()
     p_bed = sim.disc.pressure_at(sim.x, np.column_stack([xs, np.zeros_like(xs)]))

@@ -1,6 +1,6 @@
 """Every verification case runs with `femchute run` and writes every output file with the
 documented columns and summary schema (docs/outputs.md); the fields open with meshio's XDMF
-reader; the run-directory reader and the summary builder of femchute.io."""
+reader; the run-directory reader and the summary builder of femchute.rundir."""
 import csv
 from pathlib import Path
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from femchute.cli import main
-from femchute.io import (MASS_BALANCE_KEYS, PROFILE_COLUMNS, STATION_COLUMNS, SUMMARY_KEYS,
+from femchute.rundir import (MASS_BALANCE_KEYS, PROFILE_COLUMNS, STATION_COLUMNS, SUMMARY_KEYS,
                          TIMESERIES_COLUMNS, NotARunError, RunDirectory, RunDirectoryError,
                          SummaryError, check_summary, make_summary, read_run)
 

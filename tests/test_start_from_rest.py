@@ -47,6 +47,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_banded
 
+from femchute.run import run_simulation
 from femchute.cases import load_case
 from femchute.simulation import build
 from conftest import layer_case
@@ -132,7 +133,7 @@ def femchute_start_up(dt, nz=NZ, predictor=True):
                            time={"end": T_END, "dt_max": dt, "start_from_rest": start},
                            output={"every": T_END}))
     assert sim.stepper.problem.start_viscosity == (NU if predictor else None)
-    sim.run()
+    run_simulation(sim)
     assert sim.steps == round(T_END / dt) and sim.t == pytest.approx(T_END, abs=1e-12)
     return depth_mean(sim), sim
 
@@ -242,7 +243,7 @@ def test_bingham_still_pool_stays_at_rest_with_the_predictor():
                      ["material.yield_stress=0.04", "time.start_from_rest='newtonian'"])
     sim = build(case)
     assert sim.stepper.problem.start_viscosity == case.material.viscosity
-    sim.run()
+    run_simulation(sim)
     assert sim.steps >= 100
     assert sim.solves == sim.steps + 1                       # the predictor, once
     u_max = np.max(np.abs(sim.x[:sim.disc.n_velocity]))

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from femchute.run import simulation_loop
 from femchute.basal import CoulombStick, Voellmy, make_bed_law
 from femchute.cases import Basal, CaseError, load_case
 from femchute.cutcell import FluidRegion
@@ -120,6 +121,7 @@ def test_marker_tracked_layer_with_the_voellmy_drag_on_cut_cells():
                      ["basal.law=voellmy", "basal.turbulence_coefficient=5.0",
                       "time.end=0.01"])
     sim = build(case)
+    loop = simulation_loop(sim)
     zeta, delta, h, g = math.radians(45.0), math.radians(25.0), 0.00874, 9.81
     a = g * (math.sin(zeta) - math.tan(delta) * math.cos(zeta))
     xm, hm = np.array([0.02]), np.array([h])
@@ -129,8 +131,8 @@ def test_marker_tracked_layer_with_the_voellmy_drag_on_cut_cells():
                 sim.disc.velocity_at(sim.x, np.array([[0.02, 0.0]]))[0, 0])
     mean0, ub0 = state()
     for _ in range(10):
-        dt = sim.loop.aligned_dt(sim.stable_dt())
-        sim.time_step(dt)
+        dt = loop.aligned_dt(sim.stable_dt())
+        loop.time_step(dt)
         mean, ub = state()
         expected = a - g / 5.0 * abs(ub0) * ub / h
         assert (mean - mean0) / dt == pytest.approx(expected, rel=1e-6, abs=1e-6 * a)

@@ -88,7 +88,7 @@ def main(argv=None) -> int:
         try:
             args = _parser().parse_args(argv)
             from femchute.cases import CaseError
-            from femchute.io import RunDirectoryError
+            from femchute.rundir import RunDirectoryError
             try:
                 return _run(args)
             except (CaseError, RunDirectoryError) as exc:

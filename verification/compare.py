@@ -1,7 +1,7 @@
 """FEM vs FD-MAC on the same case: compare.csv, compare.png, relative L2 differences.
 
 Both solvers write the same run directory (docs/outputs.md; read here with
-:class:`femchute.io.RunDirectory`) with the same definitions of profiles.csv
+:class:`femchute.rundir.RunDirectory`) with the same definitions of profiles.csv
 (docs/theory-fd.md); the FD profile is interpolated linearly onto the FEM's x positions at the
 last output time the two runs share.  With
 ``refine = N`` the comparison is repeated on N successively doubled (nx, nz) mesh pairs and the
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from femchute.io import RunDirectory, Table, write_json
+from femchute.rundir import RunDirectory, Table, write_json
 
 from .runner import run_fd
 
@@ -78,9 +78,9 @@ def _plot(cols, t, path):
 def compare(case, out_dir=None, refine=0, quiet=False) -> int:
     """Run FEM and FD on ``case`` (and ``refine`` doubled meshes); print relative L2 diffs."""
     try:
-        from femchute.simulation import run_case
+        from femchute.run import run_case
     except ImportError as exc:
-        print(f"error: the FEM entry point femchute.simulation.run_case is not available "
+        print(f"error: the FEM entry point femchute.run.run_case is not available "
               f"({exc})")
         return 3
     base = Path(out_dir or f"runs/{case.case.name}-compare")

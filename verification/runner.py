@@ -1,7 +1,7 @@
 """The time loop of the FD reference: scheduled output, mass balance, run directory.
 
 Writes into the run directory the same files as femchute (docs/outputs.md): case.toml,
-summary.json (the schema of :func:`femchute.io.make_summary`, FD-specific information under
+summary.json (the schema of :func:`femchute.rundir.make_summary`, FD-specific information under
 ``details``), profiles.csv, stations.csv, timeseries.csv and (output.fields) fields.xdmf/.h5 on
 the grid vertices (u, w, p averaged to the vertices, nu_eff at the corners, fluid mask per cell).
 The scheme is that of docs/theory-fd.md.
@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from femchute.io import STATION_COLUMNS, make_summary, read_run
+from femchute.rundir import STATION_COLUMNS, make_summary, read_run
 from femchute.loop import SimulationError
 from femchute.scales import time_scale
-from femchute.writers import default_output_dir, run_loop
+from femchute.run import run_loop
+from femchute.writers import default_output_dir
 
 from . import __version__, diagnostics
 from .solver import GAMMA, SAFETY, FDSolver
@@ -213,7 +214,7 @@ def _mass_balance(s, rec) -> dict:
 
 
 def _summary(case, s, status, message, rec, wall) -> dict:
-    """summary.json of an FD run (:func:`femchute.io.make_summary`; FD-only under details)."""
+    """summary.json of an FD run (:func:`femchute.rundir.make_summary`; FD-only under details)."""
     gr = s.grid
     dts = np.array(rec.dts)
     requested = case.basal.coulomb_model if case.basal.law == "coulomb" else None
