@@ -558,13 +558,13 @@ def _lagrange_bdf(dts):
 
 @register_stepper
 class BDF3(BDF):
-    """Semi-implicit BDF3 (variable step): third order in time with a third-order history,
-    quadratically extrapolated lagged fields.
+    """Semi-implicit BDF3 (variable step): third order in time once its history is full.
 
     The BDF formula of order 3 from the Lagrange polynomial through four levels
-    (:func:`_lagrange_bdf`); it keeps two past levels and starts, as every order, with
-    backward Euler and then BDF2 while its history fills (so from rest the start's O(Δt²)
-    local error bounds the observed order by 2; from a third-order history it is 3)."""
+    (:func:`_lagrange_bdf`), the lagged fields from the quadratic extrapolation through
+    three; it keeps two past levels and starts, as every order, with backward Euler and then
+    BDF2 while its history fills (so from rest the start's O(Δt²) local error bounds the
+    observed order by 2; from a third-order history it is 3)."""
     name = "bdf3"
     order = 3
     history_length = 2
