@@ -495,16 +495,3 @@ class Simulation:
             raise SimulationError(f"Courant number {courant:.3g} > 1 after step {self.steps} "
                                   f"at t = {self.t:.6g} s (largest velocity dof "
                                   f"{np.abs(self.x[:nu]).max():.3g} m/s): the run blew up")
-
-
-def __getattr__(name):
-    """``femchute.simulation.run_case`` (and ``run_simulation``), deprecated: the run lives
-    in :mod:`femchute.run` (read from there on first use; the model imports nothing else of
-    it).  Kept for the scripts that import it from here."""
-    if name in ("run_case", "run_simulation"):
-        import warnings
-        warnings.warn(f"femchute.simulation.{name} is femchute.run.{name}; import it from "
-                      "there", DeprecationWarning, stacklevel=2)
-        from . import run
-        return getattr(run, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

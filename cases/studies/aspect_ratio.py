@@ -64,7 +64,7 @@ def overrides(a: float) -> list[str]:
 
 def run(out: Path, aspects) -> int:
     """Run (or reuse) every aspect ratio of the study into ``out``/a<a>."""
-    from femchute.simulation import run_case
+    from femchute.run import run_case
     from femchute.sweep import reuse_verdict, variant_case
     status = 0
     for a in aspects:
@@ -101,7 +101,7 @@ def stop_time(t, energy, every: float, f: float) -> float:
 
 def deposit(run_dir) -> dict:
     """a, run-out, H∞/H0, t∞, how the run ended and the mass that left the domain."""
-    from femchute.io import read_run
+    from femchute.rundir import read_run
     r = read_run(run_dir)
     a, prof = dcm.femchute_profiles(run_dir)
     last = prof[max(prof)]

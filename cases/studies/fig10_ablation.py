@@ -203,7 +203,7 @@ def paper_curve(tan_delta):
 # ------------------------------------------------------------------------------ running
 def cmd_run(args) -> int:
     from femchute.estimate import check_work
-    from femchute.simulation import run_case
+    from femchute.run import run_case
     from femchute.sweep import reuse_verdict
     from verification.runner import run_fd
 
@@ -249,7 +249,7 @@ def cmd_run(args) -> int:
 def collect(out: Path, fd_mesh="32x8", fine_mesh="150x37") -> dict:
     """{row: {"label", "deltas": {δ: 𝓗/H}, "cpu": s}} from the finished runs under ``out``
     (a run missing, unfinished or of another case is left out and named in "missing")."""
-    from femchute.io import RunDirectory
+    from femchute.rundir import RunDirectory
     from femchute.scales import Scales
     from femchute.sweep import reuse_verdict, run_scalars
     spec = sets(fd_mesh, fine_mesh)

@@ -25,7 +25,7 @@ CASES = ("no-slip", "free-slip", "coulomb-d15", "coulomb-d25", "coulomb-d35")
 
 def scalars(run_dir: Path) -> dict:
     """The compared quantities of one finished run directory."""
-    from femchute.io import RunDirectory
+    from femchute.rundir import RunDirectory
     from femchute.scales import Scales
     from femchute.sweep import run_scalars
     s = run_scalars(run_dir)

@@ -48,7 +48,7 @@ def figure(runs: Path, out: Path) -> Path:
     axes[0].legend(fontsize=8)
     fig.suptitle("coarse chute at t/T = 2.2: rheologies and bed laws")
     fig.tight_layout()
-    from femchute.io import RunDirectory
+    from femchute.rundir import RunDirectory
     from femchute.plots import scheme_note
     made = [RunDirectory(runs / n) for n in VARIANTS if (runs / n / "case.toml").is_file()]
     if made:                    # which scheme and mesh made the runs (Voellmy: no Coulomb)

@@ -93,7 +93,7 @@ def peer_profiles(a: float, variant: str | None = None) -> dict:
 
 def femchute_profiles(run_dir) -> tuple[float, dict]:
     """(a, {t*: (x, h)}) of a femchute run of the collapse, lengths in units of H0."""
-    from femchute.io import read_run
+    from femchute.rundir import read_run
     run = read_run(run_dir)
     case, p = run.case, run.profiles
     H0 = case.initial.depth

@@ -1,2 +1,0 @@
-"""Deprecated alias of :mod:`femchute.rundir` (studies under cases/ import it)."""
-from .rundir import *  # noqa: F401,F403
