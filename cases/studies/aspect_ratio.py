@@ -8,7 +8,7 @@ and the laboratory exponents as context.
 
 The base case is ``cases/studies/column-collapse-dcm.toml``; per aspect ratio a the driver
 sets (``overrides``) the column width L0 = H0/a, the grain diameter d = H0/n(a) with n = H0/d
-of the DCM columns (30, 65, 135 at a = 0.5, 1.42, 6.26; linear in ln a between and beyond),
+of the DCM columns (30, 65, 135 at a = 0.5, 1.42, 6.26; linear in ln a between them),
 the viscosity floor d √(g d) and a domain of ⌈L0 (1 + 2.4 a) · 1.15 / Δ⌉ cells of Δ = H0/25.6
 (the run-out of Lagrée et al.'s continuum runs is about 2.2 a).  A run directory is reused
 only when it holds a finished run of exactly that resolved case (``femchute.sweep``).
@@ -45,11 +45,11 @@ GRAVITY = 9.81
 
 
 def h0_over_d(a: float) -> float:
-    """H0/d at aspect ratio a: the DCM values, linear in ln a between (and beyond) them."""
-    la = np.log(sorted(DCM_H0_OVER_D))
-    return float(np.exp(np.interp(math.log(a), la, np.log([DCM_H0_OVER_D[k] for k in
-                                                           sorted(DCM_H0_OVER_D)]),
-                                  left=None, right=None)))
+    """H0/d at aspect ratio a: the DCM values, linear in ln a between them (held at the end
+    values outside 0.5 ≤ a ≤ 6.26)."""
+    keys = sorted(DCM_H0_OVER_D)
+    return float(np.exp(np.interp(math.log(a), np.log(keys),
+                                  np.log([DCM_H0_OVER_D[k] for k in keys]))))
 
 
 def overrides(a: float) -> list[str]:
