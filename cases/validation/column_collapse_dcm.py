@@ -79,12 +79,16 @@ PEER_VARIANTS = {
 }
 
 
+def peer_file(a: float, variant: str | None = None) -> Path:
+    """The peer's profile table at aspect ratio ``a``: its own run, or one of
+    :data:`PEER_VARIANTS`."""
+    return HERE / f"peer-basilisk-a{_aspect_key(a)}{'-' + variant if variant else ''}.csv"
+
+
 def peer_profiles(a: float, variant: str | None = None) -> dict:
-    """{t*: (x, h)} of the peer's surface at its output times (its own run, or one of
-    :data:`PEER_VARIANTS`)."""
+    """{t*: (x, h)} of the peer's surface at its output times (:func:`peer_file`)."""
     rows: dict = {}
-    tail = f"-{variant}" if variant else ""
-    with open(HERE / f"peer-basilisk-a{_aspect_key(a)}{tail}.csv", newline="") as fh:
+    with open(peer_file(a, variant), newline="") as fh:
         for row in csv.DictReader(fh):
             rows.setdefault(float(row["t_star"]), []).append(
                 (float(row["x_over_H0"]), float(row["h_over_H0"])))
@@ -185,8 +189,7 @@ def peer_variant_table(a: float, times=(1, 2, 3, 4)) -> str:
     lines = ["| peer | " + " | ".join(f"t* = {t}: front (Δ), error" for t in times) + " |",
              "|---|" + "---|" * len(times)]
     for variant in (None, *PEER_VARIANTS):
-        if not (HERE / f"peer-basilisk-a{_aspect_key(a)}"
-                       f"{'-' + variant if variant else ''}.csv").exists():
+        if not peer_file(a, variant).exists():
             continue
         prof = peer_profiles(a, variant)
         cells = []
