@@ -1,9 +1,17 @@
 """Shared builders for the tests: small layer and chute cases as dicts."""
 import copy
+import signal
 
 import pytest
 
 from femchute.cases import parse_case
+
+# Tests send SIGINT to the processes they start, as a terminal's Ctrl-C would.  A shell that
+# starts the test run in the background (`cmd &`) leaves SIGINT ignored, and exec keeps an
+# ignored signal ignored in every child, so those children never saw the signal (exit 0, run
+# finished).  Restore Python's default here; the children then start with SIGINT's default.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 LAYER = {
     "case": {"name": "test-layer", "kind": "layer"},
