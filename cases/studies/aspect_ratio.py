@@ -103,18 +103,16 @@ def deposit(run_dir) -> dict:
     """a, run-out, H∞/H0, t∞, how the run ended and the mass that left the domain."""
     from femchute.rundir import read_run
     r = read_run(run_dir)
-    a, prof = dcm.femchute_profiles(run_dir)
+    a, prof = dcm.run_profiles(r)
     last = prof[max(prof)]
-    half_width = 1.0 / a
     details = r.summary.get("details", {})
     T = math.sqrt(r.case.initial.depth / r.case.geometry.gravity)
     t_f2 = stop_time(r.timeseries["t"], r.timeseries["kinetic_energy"], r.case.output.every,
                      1e-2) / T
     at_f2 = dcm.at_time(prof, t_f2) if math.isfinite(t_f2) else None
-    runout_f2 = ((dcm.front(*at_f2) - half_width) / half_width if at_f2 is not None
-                 else math.nan)
+    runout_f2 = dcm.runout(at_f2, a) if at_f2 is not None else math.nan
     return dict(t_stop_f2=t_f2, runout_f2=runout_f2, a=a, dir=Path(run_dir),
-                runout=(dcm.front(*last) - half_width) / half_width,
+                runout=dcm.runout(last, a),
                 wall=float(last[1][0]), t_stop=max(prof), profile=last,
                 stopped_by=details.get("stopped_by", "?"),
                 outflow=r.summary["mass_balance"]["outflow"],
@@ -125,8 +123,8 @@ def deposit(run_dir) -> dict:
 def dcm_deposit(a: float) -> tuple[float, float]:
     """(run-out, H∞/H0) of the DCM's last block at a = 0.5 or 6.26."""
     blocks = dcm.dcm_profiles(a)
-    x, h = blocks[max(blocks)]
-    return (dcm.front(x, h) - 1.0 / a) * a, float(h[0])
+    last = blocks[max(blocks)]
+    return dcm.runout(last, a), float(last[1][0])
 
 
 def slope(a, y) -> float:

@@ -98,7 +98,11 @@ def peer_profiles(a: float, variant: str | None = None) -> dict:
 def femchute_profiles(run_dir) -> tuple[float, dict]:
     """(a, {t*: (x, h)}) of a femchute run of the collapse, lengths in units of H0."""
     from femchute.rundir import read_run
-    run = read_run(run_dir)
+    return run_profiles(read_run(run_dir))
+
+
+def run_profiles(run) -> tuple[float, dict]:
+    """:func:`femchute_profiles` of a run already read (``femchute.rundir.read_run``)."""
     case, p = run.case, run.profiles
     H0 = case.initial.depth
     T = math.sqrt(H0 / case.geometry.gravity)
@@ -160,6 +164,11 @@ def compare(run_dirs, times=(1, 2, 3, 4)) -> list[dict]:
     return rows
 
 
+def runout(profile, a: float) -> float:
+    """(x_f − L0)/L0 of a profile (x, h) in units of H0 at aspect ratio a (L0 = H0/a)."""
+    return front(*profile) * a - 1.0
+
+
 def deposits(run_dirs) -> list[dict]:
     """The deposit of each run (its last output; a run stopped by
     ``time.stop_kinetic_energy``) against the DCM's last block (the sequence ends on the
@@ -168,15 +177,11 @@ def deposits(run_dirs) -> list[dict]:
     for run_dir in run_dirs:
         a, fem = femchute_profiles(run_dir)
         dcm, peer = dcm_profiles(a), peer_profiles(a)
-        half_width = 1.0 / a                               # L0/H0
         last = dcm[max(dcm)]
         mine = fem[max(fem)]
         theirs = peer[max(peer)]
-
-        def runout(profile):
-            return (front(*profile) - half_width) / half_width
-        rows.append(dict(run=str(run_dir), a=a, t_star=max(fem), runout_dcm=runout(last),
-                         runout_fem=runout(mine), runout_peer=runout(theirs),
+        rows.append(dict(run=str(run_dir), a=a, t_star=max(fem), runout_dcm=runout(last, a),
+                         runout_fem=runout(mine, a), runout_peer=runout(theirs, a),
                          t_star_peer=max(peer), wall_dcm=float(last[1][0]),
                          wall_fem=float(mine[1][0]), wall_peer=float(theirs[1][0])))
     return rows
