@@ -47,10 +47,13 @@ schemes = SCHEMES.all
 class Discretisation(ABC):
     """An element pair on the structured nx × nz grid of [0, length] × [0, height].
 
-    Construct with ``cls(length, height, nx, nz, periodic_x=False, xs=None, zs=None)``
-    (``periodic_x``: the dofs at x = length are identified with those at x = 0, for layer
-    cases; ``xs``, ``zs``: the grid lines of a graded grid, None for equal spacing, accepted
-    by pairs with ``supports_graded`` only).  Subclasses
+    Construct with ``cls(length, height, nx, nz, periodic_x=False, xs=None, zs=None,
+    bed=None)`` (``periodic_x``: the dofs at x = length are identified with those at x = 0,
+    for layer cases; ``xs``, ``zs``: the grid lines of a graded grid, None for equal spacing,
+    accepted by pairs with ``supports_graded`` only; ``bed``: a curved
+    :class:`~femchute.bed_geometry.BedCurve`, accepted by pairs with ``supports_curved_bed``
+    only: the grid is then the logical (s, n) lattice of arc length and bed-normal distance,
+    mapped onto the first incline's frame, docs/theory-curved-bed.md).  Subclasses
     implement the abstract methods and set the instance attributes below; the base
     constructor sets the grid geometry.  The attributes (class attributes first):
 
@@ -87,6 +90,10 @@ class Discretisation(ABC):
         The scikit-fem elements of velocity (vector-valued) and pressure on ``mesh``.
     bed_facets
         Indices of the facets of ``mesh`` on the bed z = 0.
+    bed_curve, mapped
+        The curved bed (None for a straight one) and whether the grid is mapped by it.  On a
+        mapped grid every point argument and location is logical (s, n), and velocities are
+        in the local components (along the bed, normal to it) at their node or point.
     """
 
     name: str
@@ -94,6 +101,8 @@ class Discretisation(ABC):
     intorder: int
     #: whether the pair runs on a tensor-product graded grid (``xs``, ``zs`` given)
     supports_graded: bool = False
+    #: whether the pair runs on the bed-fitted grid of a curved bed (``bed`` given)
+    supports_curved_bed: bool = False
 
     length: float
     height: float
@@ -112,9 +121,13 @@ class Discretisation(ABC):
     bed_facets: np.ndarray
 
     def __init__(self, length: float, height: float, nx: int, nz: int,
-                 periodic_x: bool = False, xs=None, zs=None):
+                 periodic_x: bool = False, xs=None, zs=None, bed=None):
         self.length, self.height, self.nx, self.nz = float(length), float(height), nx, nz
         self.periodic = periodic_x
+        self.bed_curve = None if bed is None or bed.straight else bed
+        self.mapped = self.bed_curve is not None
+        if self.mapped and not self.supports_curved_bed:
+            raise ValueError(f"{type(self).__name__} does not support a curved bed")
         self.graded = xs is not None or zs is not None
         if self.graded and not self.supports_graded:
             raise ValueError(f"{type(self).__name__} does not support a graded mesh")
@@ -129,6 +142,23 @@ class Discretisation(ABC):
             self.dx, self.dz = float(self.hx.min()), float(self.hz.min())
         else:
             self.dx, self.dz = self.length / nx, self.height / nz
+
+    def to_physical(self, points) -> np.ndarray:
+        """(n, 2) points of the first incline's frame (m) of the grid points ``points``
+        (n, 2): the points themselves on a straight bed; a pair on a curved bed maps them
+        with its mesh's map of the cell (docs/theory-curved-bed.md)."""
+        if self.mapped:
+            raise NotImplementedError(f"{type(self).__name__}.to_physical on a curved bed")
+        return np.asarray(points, dtype=float)
+
+    def marker_velocity_at(self, x, points) -> np.ndarray:
+        """(n, 2) rate of change (m/s) of the grid coordinates of material points at the grid
+        points ``points``: the velocity itself on a straight bed; on a curved one the
+        velocity pulled back by the map of the cell (docs/theory-curved-bed.md)."""
+        if self.mapped:
+            raise NotImplementedError(f"{type(self).__name__}.marker_velocity_at on a curved "
+                                      "bed")
+        return self.velocity_at(x, points)
 
     def cell_sizes(self, cells) -> tuple[np.ndarray, np.ndarray]:
         """(Δx, Δz) (m) of the grid cells ``cells`` (arrays of their shape)."""

@@ -25,6 +25,10 @@ from ..rheology import strain_rate_norm
 from .assembly import at_points, bed_coefficients, effective_viscosity, has_bed_terms
 from .base import Discretisation
 from .cut_generic import assemble_cut
+from .mapped import bed_drag as curved_bed_drag
+from .mapped import bed_normal_viscous as curved_bed_normal_viscous
+from .mapped import bed_pressure as curved_bed_pressure
+from .mapped import bed_tangent, map_mesh, rotation
 from .system import StepSystem
 
 __all__ = ["StructuredLattice", "Q2Lattice", "lagrange2", "lagrange2_d"]
@@ -65,10 +69,13 @@ class StructuredLattice(Discretisation):
     intorder = 4
 
     def __init__(self, length: float, height: float, nx: int, nz: int,
-                 periodic_x: bool = False, xs=None, zs=None):
-        super().__init__(length, height, nx, nz, periodic_x, xs, zs)
+                 periodic_x: bool = False, xs=None, zs=None, bed=None):
+        super().__init__(length, height, nx, nz, periodic_x, xs, zs, bed)
         xs, zs = self.x_lines, self.z_lines
-        self.mesh = self.make_mesh(xs, zs)
+        #: the mesh of the grid lines in grid coordinates (logical (s, n) on a curved bed)
+        self.logical_mesh = self.make_mesh(xs, zs)
+        self.mesh = (map_mesh(self.logical_mesh, self.bed_curve) if self.mapped
+                     else self.logical_mesh)               # the mesh assembled on
         self._grid = self.overlay_grid(xs, zs)             # the overlay/output grid
         self.velocity_element, self.pressure_element = self.make_elements()
         self._full_u = Basis(self.mesh, self.velocity_element, intorder=self.intorder)
@@ -77,9 +84,11 @@ class StructuredLattice(Discretisation):
         self.n_pressure = self._full_p.N
         self.n_dofs = self.n_velocity + self.n_pressure
         self.ncells = nx * nz                               # quad cells, not mesh elements
+        logical_u = (Basis(self.logical_mesh, self.velocity_element, intorder=self.intorder)
+                     if self.mapped else self._full_u)
 
         # node lattices: scalar velocity node k sits at lattice (I, J) = (2x/dx, 2z/dz)
-        loc = self._full_u.doflocs
+        loc = logical_u.doflocs
         assert np.allclose(loc[:, ::2], loc[:, 1::2])       # components interleave
         loc = loc[:, ::2]
         if self.graded:
@@ -91,11 +100,17 @@ class StructuredLattice(Discretisation):
         self.velocity_nodes = np.full((2 * nx + 1, 2 * nz + 1), -1, dtype=np.int64)
         self.velocity_nodes[I, J] = np.arange(loc.shape[1])
         assert (self.velocity_nodes >= 0).all() and loc.shape[1] == self.velocity_nodes.size
-        self._velocity_locs = self._full_u.doflocs
-        self._pressure_locs = self._full_p.doflocs
+        self._velocity_locs = logical_u.doflocs
+        self._pressure_locs = logical_u.with_element(self.pressure_element).doflocs
         self.setup_pressure()
 
-        self.bed_facets = self.mesh.facets_satisfying(lambda x: np.isclose(x[1], 0.0))
+        self.bed_facets = self.logical_mesh.facets_satisfying(lambda x: np.isclose(x[1], 0.0))
+        #: x_cart = R x on a curved bed (mapped.rotation), None on a straight one
+        self.rotation = (rotation(self.bed_curve, self._velocity_locs[0, ::2], self.n_velocity,
+                                  self.n_pressure) if self.mapped else None)
+        if self.mapped:         # X(s, n) of the Q2 node lattice [I, J] (curved bed)
+            S, N = np.meshgrid(_with_midpoints(xs), _with_midpoints(zs), indexing="ij")
+            self._mapped_nodes = np.stack(self.bed_curve.map(S, N), axis=-1)
         self._rep = self.periodic_map() if periodic_x else None
         self._cache: dict = {}
 
@@ -207,14 +222,17 @@ class StructuredLattice(Discretisation):
             fbu = FacetBasis(self.mesh, self.velocity_element, facets=bed,
                              intorder=self.intorder)
             fbp = fbu.with_element(self.pressure_element)
+            bed_s = (np.array(FacetBasis(self.logical_mesh, self.velocity_element, facets=bed,
+                                         intorder=self.intorder).global_coordinates())[0]
+                     if self.mapped else None)      # arc length s of the bed points
         else:
-            fbu = fbp = None
+            fbu = fbp = bed_s = None
         M = asm(forms.mass, ub)
         G = asm(forms.divergence, ub, pb)
         active = np.union1d(np.unique(ub.element_dofs),
                             self.n_velocity + np.unique(pb.element_dofs))
         entry = dict(ub=ub, pb=pb, fbu=fbu, fbp=fbp, M=M.tocsr(), G=G.tocsr(), active=active,
-                     loads={})
+                     loads={}, bed_s=bed_s)
         self._cache[keyb] = entry
         return entry
 
@@ -296,8 +314,24 @@ class StructuredLattice(Discretisation):
         points (x_q, u_b arrays of shape (nfacets, nqp)), or None.
         """
         if require_region(region, "assemble_generic").cut is not None:
+            if self.mapped:
+                raise NotImplementedError("cut cells on the grid of a curved bed are not "
+                                          "implemented: use discretisation.surface = "
+                                          "'whole-cell'")
             return assemble_cut(self, region, x_adv, x_old, dt, gravity, viscosity_of,
                                 friction_of, viscosity_field)
+        if self.mapped:
+            R = self.rotation
+            return _rotated(self._assemble_whole(region, R @ x_adv, R @ x_old, dt, gravity,
+                                                 viscosity_of, friction_of, viscosity_field),
+                            R)
+        return self._assemble_whole(region, x_adv, x_old, dt, gravity, viscosity_of,
+                                    friction_of, viscosity_field)
+
+    def _assemble_whole(self, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
+                        friction_of=None, viscosity_field=None) -> StepSystem:
+        """:meth:`assemble_generic` on whole cells, in Cartesian velocity components of the
+        mesh (those of the unknowns on a straight bed; R x on a curved one)."""
         active_cells = np.asarray(region.cells, dtype=np.int64)
         e = self._bases(active_cells)
         ub, fbu, fbp = e["ub"], e["fbu"], e["fbp"]
@@ -319,18 +353,27 @@ class StructuredLattice(Discretisation):
         nu_f = self._viscosity_at_quadrature(fbu, fbp, *visc)
         ones = np.ones_like(nu_f)
 
+        bed_forms = ((curved_bed_pressure, curved_bed_normal_viscous, curved_bed_drag)
+                     if self.mapped else (forms.bed_pressure, forms.bed_normal_viscous,
+                                          bed_drag))
+
         def bed_operator(c, k=None):
-            Bp = asm(forms.bed_pressure, fbp, fbu, c=c)
-            Bv = asm(forms.bed_normal_viscous, fbu, c=c, nu=nu_f)
+            Bp = asm(bed_forms[0], fbp, fbu, c=c)
+            Bv = asm(bed_forms[1], fbu, c=c, nu=nu_f)
             if k is not None:
-                Bv = Bv + asm(bed_drag, fbu, k=k)
+                Bv = Bv + asm(bed_forms[2], fbu, k=k)
             return sp.bmat([[Bv, Bp], [sp.csr_matrix((npr, nu)), None]], format="csr")
 
         normal = bed_operator(ones)
         if friction_of is None:
             return StepSystem(base, zero, normal, rhs, e["active"])
-        xq = np.array(fbu.global_coordinates())[0]
-        ubed = np.array(fbu.interpolate(x_old[:nu]))[0]
+        if self.mapped:         # arc length of the points, slip velocity u·t
+            xq = e["bed_s"]
+            ubed = np.einsum("cfq,cfq->fq", np.array(fbu.interpolate(x_old[:nu])),
+                             bed_tangent(np.array(fbu.normals)))
+        else:
+            xq = np.array(fbu.global_coordinates())[0]
+            ubed = np.array(fbu.interpolate(x_old[:nu]))[0]
         c, k = bed_coefficients(friction_of, xq, ubed)
         friction = bed_operator(c, k) if has_bed_terms(c, k) else zero
         return StepSystem(base, friction, normal, rhs, e["active"])
@@ -380,13 +423,14 @@ class StructuredLattice(Discretisation):
     # ------------------------------------------------------------------ output grid
     @property
     def vertices(self) -> np.ndarray:
-        """(n_vertices, 2) vertex coordinates of the output grid (the mesh vertices)."""
-        return self.mesh.p.T
+        """(n_vertices, 2) vertex coordinates of the output grid (the mesh vertices, in grid
+        coordinates)."""
+        return self.logical_mesh.p.T
 
     @property
     def quads(self) -> np.ndarray:
         """(ncells, 4) vertex indices of the overlay quad cells, counter-clockwise."""
-        assert np.array_equal(self._grid.p, self.mesh.p)
+        assert np.array_equal(self._grid.p, self.logical_mesh.p)
         t = self._grid.t.T
         return t[:, ::-1] if self._clockwise(t[0]) else t
 
@@ -428,11 +472,24 @@ class StructuredLattice(Discretisation):
             return (w["ph"] - pressure(w.x[0], w.x[1])) ** 2
 
         qb = Basis(self.mesh, self.velocity_element, intorder=8)
+        if self.mapped:         # the exact callables are Cartesian, on the mapped mesh
+            x = self.rotation @ x
         uh = qb.interpolate(x[:self.n_velocity])
         pq = qb.with_element(self.pressure_element).interpolate(x[self.n_velocity:])
         return {"velocity_L2": np.sqrt(eu.assemble(qb, uh=uh)),
                 "velocity_H1": np.sqrt(egu.assemble(qb, uh=uh)),
                 "pressure_L2": np.sqrt(ep.assemble(qb, ph=pq))}
+
+
+def _rotated(system: StepSystem, R) -> StepSystem:
+    """The system of the unknowns x with x_cart = R x from one in Cartesian components:
+    Rᵀ A R and Rᵀ b (docs/theory-curved-bed.md)."""
+    RT = R.T.tocsr()
+
+    def rot(M):
+        return (RT @ M @ R).tocsr() if M.nnz else M
+    return StepSystem(rot(system.base), rot(system.friction),
+                      lambda: rot(system.normal_force), RT @ system.rhs, system.active)
 
 
 def _with_midpoints(lines):
@@ -473,8 +530,8 @@ class Q2Lattice(StructuredLattice):
         return MeshQuad.init_tensor(xs, zs)
 
     def overlay_grid(self, xs, zs) -> MeshQuad:
-        """The mesh itself (the output grid is the quad mesh)."""
-        return self.mesh
+        """The mesh itself (the output grid is the quad mesh, in grid coordinates)."""
+        return self.logical_mesh
 
     def make_elements(self):
         """(``ElementVector(ElementQuad2())``, :meth:`make_pressure_element`)."""
@@ -496,6 +553,15 @@ class Q2Lattice(StructuredLattice):
         """(n, 2) velocity (u, w) (m/s) at points (n, 2); points outside are clamped to the
         nearest cell (the polynomial of that cell is evaluated)."""
         i, j, s, t = self.locate(points)
+        out = self._cell_velocity(self.rotation @ x if self.mapped else x, i, j, s, t)
+        if self.mapped:         # Cartesian -> (u_s, u_n) at the points
+            c, sn = self._frame(points)
+            out = np.stack([c * out[:, 0] + sn * out[:, 1], -sn * out[:, 0] + c * out[:, 1]],
+                           axis=1)
+        return out
+
+    def _cell_velocity(self, x, i, j, s, t):
+        """(n, 2) the velocity components of x (as stored) in cells (i, j) at local s, t."""
         ls, lt = lagrange2(s), lagrange2(t)
         out = np.empty((len(i), 2))
         for comp in (0, 1):
@@ -503,10 +569,52 @@ class Q2Lattice(StructuredLattice):
             out[:, comp] = np.einsum("abn,an,bn->n", vals, ls, lt)
         return out
 
+    def marker_velocity_at(self, x, points) -> np.ndarray:
+        """(n, 2) rate of change (m/s) of the grid coordinates of material points: the
+        velocity on a straight bed; on a curved one the Cartesian velocity u pulled back by
+        the bilinear map of the cell, (Δs dξ/dt, Δn dη/dt) with d(ξ, η)/dt = J⁻¹ u (the
+        material moves with the discrete velocity in the discrete geometry)."""
+        if not self.mapped:
+            return self.velocity_at(x, points)
+        i, j, s, t = self.locate(points)
+        u = self._cell_velocity(self.rotation @ x, i, j, s, t)
+        rate = np.einsum("nab,nb->na", self._inverse_jacobian(i, j, s, t), u)
+        return rate * np.stack([self.hx[i], self.hz[j]], axis=1)
+
+    def to_physical(self, points) -> np.ndarray:
+        """(n, 2) points (m) of the first incline's frame of the grid points ``points``: by
+        the biquadratic map of their cell (the mesh's geometry) on a curved bed."""
+        pts = np.asarray(points, dtype=float)
+        if not self.mapped:
+            return pts
+        i, j, s, t = self.locate(pts)
+        return np.einsum("abnc,an,bn->nc", self._cell_nodes(i, j), lagrange2(s), lagrange2(t))
+
+    def _cell_nodes(self, i, j):
+        """(3, 3, n, 2) the mapped Q2 nodes X(s, n) of cells (i, j) (curved bed)."""
+        Ia = 2 * i[None, None, :] + np.arange(3)[:, None, None]
+        Jb = 2 * j[None, None, :] + np.arange(3)[None, :, None]
+        return self._mapped_nodes[Ia, Jb]
+
+    def _frame(self, points):
+        """cos θ, sin θ of the bed angle θ(s) at the grid points (n, 2) of a curved bed."""
+        theta = self.bed_curve.angle(np.asarray(points, dtype=float)[:, 0])
+        return np.cos(theta), np.sin(theta)
+
+    def _inverse_jacobian(self, i, j, s, t):
+        """(n, 2, 2) ∂(ξ, η)/∂X of the mapped (biquadratic) cells (i, j) at local coordinates
+        s, t: the inverse of J = [∂X/∂ξ, ∂X/∂η] from the cell's mapped nodes."""
+        nodes = self._cell_nodes(i, j)
+        d_xi = np.einsum("abnc,an,bn->nc", nodes, lagrange2_d(s), lagrange2(t))
+        d_eta = np.einsum("abnc,an,bn->nc", nodes, lagrange2(s), lagrange2_d(t))
+        return np.linalg.inv(np.stack([d_xi, d_eta], axis=2))
+
     def gradient_at(self, x, points) -> np.ndarray:
         """(n, 2, 2) velocity gradient, [:, a, b] = ∂u_a/∂x_b (1/s), x_b in (x, z)."""
         i, j, s, t = self.locate(points)
         ls, lt = lagrange2(s), lagrange2(t)
+        if self.mapped:
+            return self._mapped_gradient_at(x, points, i, j, s, t, ls, lt)
         if self.graded:
             ds, dt_ = lagrange2_d(s) / self.hx[i], lagrange2_d(t) / self.hz[j]
         else:
@@ -517,3 +625,18 @@ class Q2Lattice(StructuredLattice):
             out[:, comp, 0] = np.einsum("abn,an,bn->n", vals, ds, lt)
             out[:, comp, 1] = np.einsum("abn,an,bn->n", vals, ls, dt_)
         return out
+
+    def _mapped_gradient_at(self, x, points, i, j, s, t, ls, lt):
+        """:meth:`gradient_at` on a curved bed: ∇_X u = (∂u/∂(ξ, η)) J⁻¹ of the Cartesian
+        field R x, in the local frame (T, N) of the points: Qᵀ ∇_X u Q."""
+        xc = self.rotation @ x
+        G = np.empty((len(i), 2, 2))
+        ds, dt_ = lagrange2_d(s), lagrange2_d(t)
+        for comp in (0, 1):
+            vals = self._q2_values(xc, comp, i, j)
+            G[:, comp, 0] = np.einsum("abn,an,bn->n", vals, ds, lt)
+            G[:, comp, 1] = np.einsum("abn,an,bn->n", vals, ls, dt_)
+        G = np.einsum("nab,nbc->nac", G, self._inverse_jacobian(i, j, s, t))
+        c, sn = self._frame(points)
+        Q = np.stack([np.stack([c, -sn], axis=1), np.stack([sn, c], axis=1)], axis=1)
+        return np.einsum("nba,nbc,ncd->nad", Q, G, Q)

@@ -42,10 +42,11 @@ class TaylorHoodQ2Q1(Q2Lattice):
     expected_rates = {"velocity_L2": 3.0, "velocity_H1": 2.0, "pressure_L2": 2.0}
     intorder = 4
     supports_graded = True
+    supports_curved_bed = True
 
     def __init__(self, length: float, height: float, nx: int, nz: int,
-                 periodic_x: bool = False, xs=None, zs=None):
-        super().__init__(length, height, nx, nz, periodic_x, xs, zs)
+                 periodic_x: bool = False, xs=None, zs=None, bed=None):
+        super().__init__(length, height, nx, nz, periodic_x, xs, zs, bed)
         self._gather_cache: dict = {}
         self._ref: dict | None = None           # shared element matrices (_reference)
         self._offsets: tuple | None = None      # local dof offsets (_local_offsets)
@@ -179,7 +180,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
         matrices of :meth:`_reference`: K_e = Σ_q ν_eq K_q + Σ_{q,d} a_{d,eq} C_{dq} + M/Δt,
         gathered into one sparse matrix.  Arguments as for :meth:`assemble_generic`.
         """
-        if viscosity_field is not None:
+        if viscosity_field is not None or self.mapped:
             return self.assemble_generic(region, x_adv, x_old, dt, gravity,
                                          viscosity_of, friction_of, viscosity_field)
         r = self._reference()
