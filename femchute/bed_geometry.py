@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Bend", "BedCurve"]
+__all__ = ["Bend", "BedCurve", "bed_curve_of"]
 
 
 @dataclass(frozen=True)
@@ -126,3 +126,11 @@ class BedCurve:
         zeta = math.radians(self.inclination_deg if inclination_deg is None
                             else inclination_deg)
         return -x * math.sin(zeta) + z * math.cos(zeta)
+
+
+def bed_curve_of(geometry) -> BedCurve:
+    """The bed of a case's ``[geometry]`` (a straight one without bends)."""
+    starts = geometry.bend_starts or []
+    return BedCurve(geometry.inclination_deg,
+                    [Bend(float(s), float(r), float(a)) for s, r, a in
+                     zip(starts, geometry.bend_radii or [], geometry.bend_inclinations_deg or [])])

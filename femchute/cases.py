@@ -153,6 +153,22 @@ class Geometry:
                      "x = L, the default), 'periodic' (markers leaving at x = L re-enter at "
                      "x = 0) or 'outflow' (a wall at x = 0, traction-free outflow at x = L)",
                      kinds=("release",), choices=("walls", "periodic", "outflow"))
+    bend_starts: list = key(None, unit="m", doc="arc length s along the bed at which each "
+                            "bend begins, increasing: a bend is a circular arc that turns the "
+                            "bed from the incline before it to the next one (unset: a "
+                            "straight bed; docs/theory-curved-bed.md).  x becomes the arc "
+                            "length s and z the distance n normal to the bed",
+                            kinds=("chute", "release"))
+    bend_radii: list = key(None, unit="m", doc="radius R of each bend's arc (required with "
+                           "geometry.bend_starts); a concave bend (towards a flatter slope) "
+                           "needs R > geometry.height", kinds=("chute", "release"),
+                           check=(lambda v: all(r > 0 for r in v), "a list of numbers > 0"))
+    bend_inclinations_deg: list = key(None, unit="deg", doc="inclination zeta of the incline "
+                                      "after each bend (required with geometry.bend_starts; 0: "
+                                      "a horizontal run-out, negative: rising again)",
+                                      kinds=("chute", "release"),
+                                      check=(lambda v: all(abs(a) < 90 for a in v),
+                                             "a list of numbers in (-90, 90)"))
 
 
 def _angle(v):
@@ -251,10 +267,13 @@ class Initial:
     velocity: float = key(0.0, unit="m/s", doc="uniform initial down-slope velocity",
                           kinds=("layer", "release"))
     shape: str = key(None, doc="region the material fills at t = 0: 'layer' (0 <= z < depth, "
-                     "the default) or 'column' (also 0 <= x < width)", kinds=("release",),
-                     choices=("layer", "column"))
-    depth: float = key(None, unit="m", doc="depth of the layer, height of the column "
-                       "(required for kind = 'release')", kinds=("release",), check=POS)
+                     "the default), 'column' (also 0 <= x < width) or 'pool' (everything "
+                     "below a horizontal surface, depth above the bed's lowest point: a pool "
+                     "at rest in a basin; docs/theory-curved-bed.md)", kinds=("release",),
+                     choices=("layer", "column", "pool"))
+    depth: float = key(None, unit="m", doc="depth of the layer, height of the column, depth "
+                       "of the pool at the bed's lowest point (required for kind = "
+                       "'release')", kinds=("release",), check=POS)
     width: float = key(None, unit="m", doc="width of the column (required for shape = "
                        "'column')", kinds=("release",), check=POS)
 
@@ -600,6 +619,7 @@ def _check_consistency(case: Case) -> None:
     if m.markers_per_cell > 20:
         raise CaseError(f"mesh.markers_per_cell = {m.markers_per_cell}: at most 20")
     _check_grading(case)
+    _check_bends(case)
     if case.time.stop_kinetic_energy is not None and case.kind != "release":
         raise CaseError(f"time.stop_kinetic_energy is for kind = 'release', not kind = "
                         f"'{case.kind}'")
@@ -655,6 +675,50 @@ def _check_grading(case: Case) -> None:
         raise CaseError(f"discretisation.scheme = {scheme!r} does not support a graded mesh "
                         "(mesh.x_breaks, x_ratios, z_breaks, z_ratios): use a uniform mesh"
                         + (" or " + ", ".join(repr(n) for n in able) if able else ""))
+
+
+def _check_bends(case: Case) -> None:
+    """The bend keys: the same number of entries, arcs that do not overlap and end inside the
+    bed, concave radii larger than the domain height, an element pair that supports a curved
+    bed."""
+    g = case.geometry
+    given = [k for k in ("bend_starts", "bend_radii", "bend_inclinations_deg")
+             if getattr(g, k) is not None]
+    if not given:
+        return
+    if len(given) < 3:
+        missing = sorted({"bend_starts", "bend_radii", "bend_inclinations_deg"} - set(given))
+        raise CaseError(f"missing required key geometry.{missing[0]} (geometry.{given[0]} "
+                        "describes bends)")
+    n = len(g.bend_starts)
+    for k in ("bend_radii", "bend_inclinations_deg"):
+        if len(getattr(g, k)) != n:
+            raise CaseError(f"geometry.{k} = {_toml_value(getattr(g, k))}: must have {n} "
+                            "entries, one per entry of geometry.bend_starts")
+    from .bed_geometry import bed_curve_of
+    try:
+        bed = bed_curve_of(g)
+    except ValueError as exc:
+        raise CaseError(f"geometry.bend_starts = {_toml_value(g.bend_starts)}: {exc}") from None
+    for k, (s0, s1, kappa) in enumerate(bed.arcs()):
+        if s0 < 0.0 or s1 > g.length * (1 + 1e-9):
+            raise CaseError(f"geometry.bend_starts = {_toml_value(g.bend_starts)}: bend {k} "
+                            f"runs over s = {s0:.6g} to {s1:.6g} m, which must lie inside [0, "
+                            f"geometry.length = {g.length}]")
+        if kappa > 0 and g.bend_radii[k] <= g.height:
+            raise CaseError(f"geometry.bend_radii = {_toml_value(g.bend_radii)}: the concave "
+                            f"bend {k} needs a radius > geometry.height = {g.height} (the "
+                            "bed-normal lines meet at its centre)")
+    if case.kind not in ("chute", "release"):
+        raise CaseError(f"geometry.bend_starts is for kind = 'chute' or 'release', not kind "
+                        f"= '{case.kind}'")
+    from .discretisation import get_scheme, schemes
+    scheme = case.discretisation.scheme
+    if not get_scheme(scheme).supports_curved_bed:
+        able = [n for n, c in schemes().items() if c.supports_curved_bed]
+        raise CaseError(f"discretisation.scheme = {scheme!r} does not support a curved bed "
+                        "(geometry.bend_starts)" + (": use " + ", ".join(repr(a) for a in able)
+                                                    if able else ""))
 
 
 def start_from_rest_of(case: Case) -> str:

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import __version__
 from .basal import make_bed_law
+from .bed_geometry import bed_curve_of
 from .cases import Case, CaseError, start_from_rest_of
 from .cutcell import FluidRegion
 from .diagnostics import Diagnostics
@@ -82,12 +83,14 @@ class Simulation:
         self.linear_solver = LinearSolver(self.solver)
         periodic = self.kind == "layer" or (self.kind == "release" and g.sides == "periodic")
         xs, zs = mesh_lines(case)                 # None, None: uniform
+        curved = {} if bed_curve_of(g).straight else {"bed": bed_curve_of(g)}
         if xs is None and zs is None:
-            self.disc = scheme_cls(g.length, g.height, mesh.nx, mesh.nz, periodic_x=periodic)
+            self.disc = scheme_cls(g.length, g.height, mesh.nx, mesh.nz, periodic_x=periodic,
+                                   **curved)
         else:
             self.disc = scheme_cls(g.length, g.height, mesh.nx, mesh.nz, periodic_x=periodic,
                                    xs=_axis_lines(xs, g.length, mesh.nx),
-                                   zs=_axis_lines(zs, g.height, mesh.nz))
+                                   zs=_axis_lines(zs, g.height, mesh.nz), **curved)
         self.bed = make_bed_law(self.disc, case.basal, gravity=g.gravity)
         if self.disc.graded:
             self.grid = OverlayGrid(g.length, g.height, mesh.nx, mesh.nz,
@@ -95,6 +98,8 @@ class Simulation:
         else:
             self.grid = OverlayGrid(g.length, g.height, mesh.nx, mesh.nz)
         self.surface = make_surface(case, self.grid)
+        if self.disc.mapped:
+            self.surface.marker_rate = self.disc.marker_rate
         self.diagnostics = Diagnostics(self.disc, case, self.viscosity_of)
         fixed, fixed_values = self._dirichlet_conditions()
         self.x = self.surface.initial_solution(self.disc)
@@ -145,9 +150,12 @@ class Simulation:
         if not np.any(depth > 0):
             return x
         centres = self.grid.column_centres()
-        g_cos = self.case.geometry.gravity * math.cos(self.zeta)
+        g = self.case.geometry.gravity
+        bed = bed_curve_of(self.case.geometry)
 
-        def hydrostatic(X, Z):
+        def hydrostatic(X, Z):          # g cos ζ(s) on a curved bed (X = s, Z = n)
+            g_cos = g * (math.cos(self.zeta) if bed.straight
+                         else np.cos(np.radians(bed.inclination_deg_at(X))))
             return g_cos * np.maximum(np.interp(X, centres, depth) - Z, 0.0)
         nu = self.disc.n_velocity
         out = x.copy()
@@ -203,7 +211,7 @@ class Simulation:
         x = self.x if x is None else x
         if self.surface.moves_material:
             positions = self.surface.markers.positions
-            vel = (np.asarray(self.disc.velocity_at(x, positions)) if len(positions)
+            vel = (np.asarray(self.disc.marker_velocity_at(x, positions)) if len(positions)
                    else np.zeros((0, 2)))
             u = max(np.abs(vel[:, 0]).max(initial=0.0), u_floor)
             w = np.abs(vel[:, 1]).max(initial=0.0)
@@ -221,7 +229,8 @@ class Simulation:
         nu, g = self.disc.n_velocity, self.grid
         if self.surface.moves_material:
             pts = self.surface.markers.positions
-            vel = (np.asarray(self.disc.velocity_at(x, pts)) if len(pts) else np.zeros((0, 2)))
+            vel = (np.asarray(self.disc.marker_velocity_at(x, pts)) if len(pts)
+                   else np.zeros((0, 2)))
             i, j = g.locate(pts)
             hx, hz = g.widths[i], g.heights[j]
         else:
@@ -375,8 +384,9 @@ class Simulation:
         return dict(t=self.t, **prof), dict(t=self.t, **st)
 
     def output_mesh(self) -> tuple[np.ndarray, np.ndarray]:
-        """(vertices, quads) of the grid the fields are written on."""
-        return self.disc.vertices, self.disc.quads
+        """(vertices, quads) of the grid the fields are written on: the vertices in the first
+        incline's frame (mapped by the curved bed's grid)."""
+        return self.disc.to_physical(self.disc.vertices), self.disc.quads
 
     def fields(self) -> tuple[dict, dict]:
         """Point data at the vertices: u, w, p, nu_eff and ``velocity`` (u, w, 0) as one

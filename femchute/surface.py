@@ -153,6 +153,10 @@ class MarkerTracked(FreeSurface):
 
     #: surface height at x = 0 the strategy guarantees (m): the gate opening of a silo
     inlet_height = 0.0
+    #: marker_rate(points, velocity) -> the rate of the markers' grid coordinates, on the
+    #: grid of a curved bed (the discretisation's ``marker_rate``, set by the simulation);
+    #: None: the velocity itself
+    marker_rate = None
     #: cut cells: multi-valued columns take the markers' fraction instead of the height
     #: function (``discretisation.overhang = "marker-fraction"``; cutcell.fluid_region)
     overhang_marker_fraction = False
@@ -196,7 +200,9 @@ class MarkerTracked(FreeSurface):
         at x = L (outflow); remove those above z = H; then the inflow of the step."""
         t0 = time.perf_counter()
         m, g = self.markers, self.grid
-        m.advect(velocity_at, dt, grid=g)
+        pullback = self.marker_rate
+        m.advect(velocity_at if pullback is None else
+                 (lambda points: pullback(points, velocity_at(points))), dt, grid=g)
         out = 0
         if self.periodic:
             m.positions[:, 0] = np.mod(m.positions[:, 0], g.length)
@@ -370,6 +376,15 @@ def seed_region(grid: OverlayGrid, k: int, depth: float, width: float | None) ->
     return MarkerSet(np.column_stack([X.ravel(), Z.ravel()]), sx * sz, spacing=(sx, sz))
 
 
+def seed_pool(grid: OverlayGrid, k: int, depth: float, bed) -> MarkerSet:
+    """k × k markers per cell (MarkerSet.seed) where the point X(s, n) of the bed's map lies
+    below the horizontal level ``depth`` (m) above the bed's lowest point (in the true
+    vertical; bed a :class:`~femchute.bed_geometry.BedCurve`)."""
+    s = np.linspace(0.0, grid.length, 20 * grid.nx + 1)
+    level = bed.vertical_height(s, 0.0).min() + depth
+    return MarkerSet.seed(grid, k, region=lambda x, z: bed.vertical_height(x, z) < level)
+
+
 class ReleasedMaterial(MarkerTracked):
     """Material released at t = 0 from a layer or a column (kind "release"), no inflow.
 
@@ -378,9 +393,13 @@ class ReleasedMaterial(MarkerTracked):
     "outflow" (a wall at x = 0, the chute's traction-free outflow at x = L)."""
 
     def __init__(self, grid: OverlayGrid, markers_per_cell: int, initial, sides: str,
-                 cut_cells: bool = True, min_fraction: float = 0.01, density: float = 1.0):
+                 cut_cells: bool = True, min_fraction: float = 0.01, density: float = 1.0,
+                 bed=None):
         width = initial.width if initial.shape == "column" else None
-        super().__init__(grid, seed_region(grid, markers_per_cell, initial.depth, width),
+        markers = (seed_pool(grid, markers_per_cell, initial.depth, bed)
+                   if initial.shape == "pool"
+                   else seed_region(grid, markers_per_cell, initial.depth, width))
+        super().__init__(grid, markers,
                          cut_cells, min_fraction, outflow=(sides == "outflow"),
                          periodic=(sides == "periodic"))
         self.sides = sides
@@ -476,9 +495,11 @@ def make_surface(case, grid: OverlayGrid) -> FreeSurface:
     from .cases import surface_of
     cut, floor = surface_of(case) == "cut-cell", case.discretisation.min_cut_fraction
     if case.kind == "release":
+        from .bed_geometry import bed_curve_of
         surface = ReleasedMaterial(grid, case.mesh.markers_per_cell, case.initial,
                                    case.geometry.sides or "walls", cut, floor,
-                                   density=case.material.density)
+                                   density=case.material.density,
+                                   bed=bed_curve_of(case.geometry))
     else:
         surface = MarkerSurface(grid, case.mesh.markers_per_cell, case.inflow, cut, floor)
     surface.overhang_marker_fraction = case.discretisation.overhang == "marker-fraction"

@@ -232,3 +232,73 @@ def test_manufactured_rates_on_an_arc_with_the_coulomb_term():
     rates = _finest_pair_rates(0.4)
     assert 2.0 - 0.1 < rates["velocity_L2"] < 2.0 + 0.3, rates
     assert abs(rates["velocity_H1"] - 2.0) < 0.1 and abs(rates["pressure_L2"] - 2.0) < 0.1
+
+
+# -------------------------------------------------------- a pool in a curved basin
+def _pool_after(nx, nz, end=0.1):
+    """The shipped curved-basin pool on nx × nz cells after ``end`` s: (rms |u|/√(g h),
+    rms (p − p_hydrostatic)/(g h)) over the markers, and the simulation."""
+    from femchute.bed_geometry import bed_curve_of
+    from femchute.cases import load_case
+    from femchute.simulation import build
+    case = load_case("cases/verification/curved-basin-pool.toml",
+                     [f"mesh.nx={nx}", f"mesh.nz={nz}", f"time.end={end}"])
+    sim = build(case)
+    g, depth = case.geometry.gravity, case.initial.depth
+    bed = bed_curve_of(case.geometry)
+    level = bed.vertical_height(np.linspace(0, case.geometry.length, 4001), 0.0).min() + depth
+    t = 0.0
+    while t < end - 1e-12:
+        dt = min(sim.stable_dt(), end - t)
+        sim.advance(dt)
+        t += dt
+    m = sim.surface.markers.positions
+    u = sim.disc.velocity_at(sim.x, m)
+    X = sim.disc.to_physical(m)
+    zeta = math.radians(case.geometry.inclination_deg)
+    height = -X[:, 0] * math.sin(zeta) + X[:, 1] * math.cos(zeta)
+    p_err = sim.disc.pressure_at(sim.x, m) - g * (level - height)
+    return (np.sqrt(np.mean(np.sum(u ** 2, axis=1))) / math.sqrt(g * depth),
+            np.sqrt(np.mean(p_err ** 2)) / (g * depth), sim)
+
+
+def test_a_pool_in_a_curved_basin_stays_at_rest_and_keeps_its_mass():
+    """The pool is at rest up to the error of the free surface's reconstruction.  Measured
+    after 0.1 s on 16×3, 32×6, 64×12, 128×24 cells: rms |u|/√(g h) = 0.0134, 0.0043, 0.0015,
+    0.0005 (pair orders 1.65, 1.55, 1.48) and rms pressure error/(g h) = 0.023, 0.0027,
+    0.0011, 0.0004 (3.0, 1.3, 1.5).  The same pool on a straight 10° incline (no map) gives
+    orders 1.9, 0.5, 1.2 and 1.8, 1.7, 1.8: the order is the cut-cell surface's, about 3/2,
+    not the pair's 2, on both grids.  The test reads 16 -> 32 -> 64: each order above 1.2
+    (0.3 below the smallest measured on the curved grid, 0.6 below a first-order scheme's
+    limit of failure) and the 64×12 errors below twice their measured values.  Markers never
+    leave the closed basin: their number and volume are those of the start exactly."""
+    (u1, p1, _), (u2, p2, _), (u3, p3, sim) = [_pool_after(n, n // 16 * 3) for n in (16, 32, 64)]
+    assert math.log2(u1 / u2) > 1.2 and math.log2(u2 / u3) > 1.2, (u1, u2, u3)
+    assert math.log2(p1 / p2) > 1.2 and math.log2(p2 / p3) > 1.2, (p1, p2, p3)
+    assert u3 < 2 * 0.00146 and p3 < 2 * 0.0011
+    balance = sim.mass_balance()
+    assert balance["error"] == 0.0 and balance["escaped"] == 0.0
+    assert balance["in_domain"] == balance["initial"]
+
+
+@pytest.mark.parametrize("override, message", [
+    (["geometry.bend_radii=[1.5, 2.0]"], "must have 1 entries"),
+    (["geometry.bend_radii=[0.2]"], "needs a radius > geometry.height"),
+    (["geometry.bend_starts=[0.5]"], "must lie inside"),
+    (["geometry.bend_inclinations_deg=[30.0]"], "does not change the inclination"),
+    (["discretisation.scheme=taylor-hood-p2p1"], "does not support a curved bed"),
+])
+def test_bend_keys_are_checked_with_one_line_errors(override, message):
+    from femchute.cases import CaseError, load_case
+    with pytest.raises(CaseError, match=message) as err:
+        load_case("cases/verification/curved-basin-pool.toml", override)
+    assert "\n" not in str(err.value)
+
+
+def test_a_missing_bend_key_is_named():
+    from femchute.cases import CaseError, parse_case
+    import tomllib
+    data = tomllib.loads(open("cases/verification/curved-basin-pool.toml").read())
+    del data["geometry"]["bend_radii"]
+    with pytest.raises(CaseError, match="missing required key geometry.bend_radii"):
+        parse_case(data)

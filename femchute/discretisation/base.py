@@ -151,14 +151,18 @@ class Discretisation(ABC):
             raise NotImplementedError(f"{type(self).__name__}.to_physical on a curved bed")
         return np.asarray(points, dtype=float)
 
-    def marker_velocity_at(self, x, points) -> np.ndarray:
+    def marker_rate(self, points, velocity) -> np.ndarray:
         """(n, 2) rate of change (m/s) of the grid coordinates of material points at the grid
-        points ``points``: the velocity itself on a straight bed; on a curved one the
-        velocity pulled back by the map of the cell (docs/theory-curved-bed.md)."""
+        points ``points`` moving with ``velocity`` (n, 2), as :meth:`velocity_at` gives it:
+        the velocity itself on a straight bed; on a curved one the velocity pulled back by
+        the map of the cell (docs/theory-curved-bed.md)."""
         if self.mapped:
-            raise NotImplementedError(f"{type(self).__name__}.marker_velocity_at on a curved "
-                                      "bed")
-        return self.velocity_at(x, points)
+            raise NotImplementedError(f"{type(self).__name__}.marker_rate on a curved bed")
+        return velocity
+
+    def marker_velocity_at(self, x, points) -> np.ndarray:
+        """(n, 2) :meth:`marker_rate` of the velocity of x at ``points`` (m/s)."""
+        return self.marker_rate(points, self.velocity_at(x, points))
 
     def cell_sizes(self, cells) -> tuple[np.ndarray, np.ndarray]:
         """(Δx, Δz) (m) of the grid cells ``cells`` (arrays of their shape)."""

@@ -42,7 +42,7 @@ def reference_points(disc, elems, xg):
     elements ``elems`` (m,), by the affine map of the element (triangles; the quads of the
     grid are rectangles, whose bilinear map is affine); points may lie outside the element
     (its polynomials are then extended), unlike scikit-fem's clipped Newton ``invF``."""
-    mesh = disc.mesh
+    mesh = disc.logical_mesh        # the grid's cells (mapped by the mesh on a curved bed)
     p = mesh.p[:, mesh.t[:, elems]]                                   # (2, nv, m)
     second = 2 if mesh.t.shape[0] == 3 else 3       # reference (0, 1): vertex 2 (tri), 3 (quad)
     A = np.stack([p[:, 1] - p[:, 0], p[:, second] - p[:, 0]], axis=1)  # (2, 2, m)
@@ -93,6 +93,8 @@ def _group_terms(disc, group, x_adv, x_old, inv_dt, gravity, visc):
     pd = disc.pressure_basis.element_dofs[:, elems] + nu                     # (np, m)
     xg = _global_points(disc, cells, s, t)
     Phi, dPhi, Psi = basis_at(disc, elems, xg)
+    if disc.mapped:         # the rule's weights are of the grid cell: times det J/(Δs Δn)
+        w = w * _stretch(disc, elems, cells, xg)
     xe = x_adv[ud].T
     grad = np.einsum("ek,ekcdq->ecdq", xe, dPhi)
     adv = np.einsum("ek,ekcq->ecq", xe, Phi)
@@ -117,6 +119,27 @@ def _group_terms(disc, group, x_adv, x_old, inv_dt, gravity, visc):
         nu_mean=np.sum(nu_q * w, axis=1) / np.maximum(area, 1e-300))
 
 
+def _stretch(disc, elems, cells, xg):
+    """(m, nq) area ratio det J/(Δs Δn) of the mapped mesh at the grid points xg (2, m, nq)
+    of mesh elements ``elems`` (grid cells ``cells``)."""
+    X = reference_points(disc, elems, xg)
+    det = np.abs(np.asarray(disc.velocity_basis.mapping.detDF(X, tind=elems)))
+    hx, hz = disc.cell_sizes(cells)
+    return det / (hx * hz)[:, None]
+
+
+def _bed_tangents(disc, elems, cells, xg):
+    """(t (2, m, nq), stretch (m, nq)) on the bed edges of a curved bed's grid: the unit
+    tangent ∂X/∂ξ/|∂X/∂ξ| of the mapped mesh at the grid points xg and the length ratio
+    |∂X/∂ξ|/Δs (on a straight bed t = (1, 0) and the ratio 1)."""
+    X = reference_points(disc, elems, xg)
+    DF = np.asarray(disc.velocity_basis.mapping.DF(X, tind=elems))         # (2, 2, m, nq)
+    d_xi = DF[:, 0]
+    norm = np.linalg.norm(d_xi, axis=0)
+    hx, _ = disc.cell_sizes(cells)
+    return d_xi / norm, norm / hx[:, None]
+
+
 def _rows(a, b):
     return np.broadcast_to(a.T[:, :, None], (a.shape[1], a.shape[0], b.shape[0])).ravel()
 
@@ -136,7 +159,13 @@ def _bed_terms(disc, cut, x_adv, x_old, visc, friction_of, n, zero):
     Phi, dPhi, Psi = basis_at(disc, elems, xg)
     grad = np.einsum("ke,ekcdq->ecdq", x_adv[ud], dPhi)
     nu_b = _viscosity(*visc, xg, grad, lambda: np.einsum("ke,ekq->eq", x_adv[pd], Psi))
-    phx, dxx, w = Phi[:, :, 0, :], dPhi[:, :, 0, 0, :], cut.bed_w
+    if disc.mapped:         # v·t and t·∇u t along the mapped bed, the edge's true length
+        t, stretch = _bed_tangents(disc, elems, cut.bed_cells, xg)
+        phx = np.einsum("eicq,ceq->eiq", Phi, t)
+        dxx = np.einsum("eicdq,ceq,deq->eiq", dPhi, t, t)
+        w = cut.bed_w * stretch
+    else:
+        phx, dxx, w = Phi[:, :, 0, :], dPhi[:, :, 0, 0, :], cut.bed_w
 
     def operator(c, k=None):
         cw = c * w
@@ -192,7 +221,7 @@ def ghost_penalty(disc, cut_elems, active_elems, nu_of, inv_dt, n):
     faces, A, B = _faces(disc, cut_elems, active_elems)
     if len(faces) == 0:
         return sp.csr_matrix((n, n))
-    mesh = disc.mesh
+    mesh = disc.logical_mesh        # the faces in grid coordinates (as the rule's points)
     p0, p1 = mesh.p[:, mesh.facets[0, faces]], mesh.p[:, mesh.facets[1, faces]]
     length = np.linalg.norm(p1 - p0, axis=0)
     normal = np.array([p1[1] - p0[1], p0[0] - p1[0]]) / length
@@ -264,8 +293,8 @@ def assemble_cut(disc, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity
     inv_dt = 0.0 if not np.isfinite(dt) else 1.0 / dt
     visc = (viscosity_of, viscosity_field)
     if len(full):
-        whole = disc.assemble_generic(FluidRegion.whole(full), x_adv, x_old, dt, gravity,
-                                      viscosity_of, friction_of, viscosity_field)
+        whole = disc.assemble_whole(FluidRegion.whole(full), x_adv, x_old, dt, gravity,
+                                    viscosity_of, friction_of, viscosity_field)
         base, friction, normal, rhs = whole.base, whole.friction, whole.normal_force, whole.rhs
         active = [whole.active]
     else:

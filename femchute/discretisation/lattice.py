@@ -13,6 +13,7 @@ bases of the active cells (docs/theory-fem.md, "Weak form of one step").
 from __future__ import annotations
 
 from abc import abstractmethod
+from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -313,25 +314,21 @@ class StructuredLattice(Discretisation):
         :func:`~femchute.discretisation.assembly.friction_parts`), at the bed quadrature
         points (x_q, u_b arrays of shape (nfacets, nqp)), or None.
         """
-        if require_region(region, "assemble_generic").cut is not None:
-            if self.mapped:
-                raise NotImplementedError("cut cells on the grid of a curved bed are not "
-                                          "implemented: use discretisation.surface = "
-                                          "'whole-cell'")
-            return assemble_cut(self, region, x_adv, x_old, dt, gravity, viscosity_of,
-                                friction_of, viscosity_field)
+        cut = require_region(region, "assemble_generic").cut is not None
+        assemble = (partial(assemble_cut, self) if cut else self.assemble_whole)
         if self.mapped:
             R = self.rotation
-            return _rotated(self._assemble_whole(region, R @ x_adv, R @ x_old, dt, gravity,
-                                                 viscosity_of, friction_of, viscosity_field),
-                            R)
-        return self._assemble_whole(region, x_adv, x_old, dt, gravity, viscosity_of,
-                                    friction_of, viscosity_field)
+            return _rotated(assemble(region, R @ x_adv, R @ x_old, dt, gravity, viscosity_of,
+                                     friction_of, viscosity_field), R)
+        return assemble(region, x_adv, x_old, dt, gravity, viscosity_of, friction_of,
+                        viscosity_field)
 
-    def _assemble_whole(self, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
-                        friction_of=None, viscosity_field=None) -> StepSystem:
-        """:meth:`assemble_generic` on whole cells, in Cartesian velocity components of the
-        mesh (those of the unknowns on a straight bed; R x on a curved one)."""
+    def assemble_whole(self, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
+                       friction_of=None, viscosity_field=None) -> StepSystem:
+        """:meth:`assemble_generic` on the whole cells of ``region`` (its cut part ignored),
+        in the Cartesian velocity components of the mesh: those of the unknowns on a
+        straight bed, R x on a curved one (what the cut-cell assembly adds its cut cells
+        to)."""
         active_cells = np.asarray(region.cells, dtype=np.int64)
         e = self._bases(active_cells)
         ub, fbu, fbp = e["ub"], e["fbu"], e["fbp"]
@@ -569,15 +566,19 @@ class Q2Lattice(StructuredLattice):
             out[:, comp] = np.einsum("abn,an,bn->n", vals, ls, lt)
         return out
 
-    def marker_velocity_at(self, x, points) -> np.ndarray:
-        """(n, 2) rate of change (m/s) of the grid coordinates of material points: the
-        velocity on a straight bed; on a curved one the Cartesian velocity u pulled back by
-        the bilinear map of the cell, (Δs dξ/dt, Δn dη/dt) with d(ξ, η)/dt = J⁻¹ u (the
-        material moves with the discrete velocity in the discrete geometry)."""
+    def marker_rate(self, points, velocity) -> np.ndarray:
+        """(n, 2) rate of change (m/s) of the grid coordinates of material points moving with
+        ``velocity`` (n, 2, local components): itself on a straight bed; on a curved one the
+        Cartesian velocity u pulled back by the biquadratic map of the cell,
+        (Δs dξ/dt, Δn dη/dt) with d(ξ, η)/dt = J⁻¹ u (the material moves with the discrete
+        velocity in the discrete geometry)."""
+        velocity = np.asarray(velocity, dtype=float)
         if not self.mapped:
-            return self.velocity_at(x, points)
+            return velocity
         i, j, s, t = self.locate(points)
-        u = self._cell_velocity(self.rotation @ x, i, j, s, t)
+        c, sn = self._frame(points)
+        u = np.stack([c * velocity[:, 0] - sn * velocity[:, 1],
+                      sn * velocity[:, 0] + c * velocity[:, 1]], axis=1)
         rate = np.einsum("nab,nb->na", self._inverse_jacobian(i, j, s, t), u)
         return rate * np.stack([self.hx[i], self.hz[j]], axis=1)
 
