@@ -302,3 +302,33 @@ def test_a_missing_bend_key_is_named():
     del data["geometry"]["bend_radii"]
     with pytest.raises(CaseError, match="missing required key geometry.bend_radii"):
         parse_case(data)
+
+
+@pytest.mark.parametrize("depth", [0.2, 0.1, 0.05])
+def test_the_bed_normal_stress_of_a_layer_turning_on_an_arc_has_the_centripetal_term(depth):
+    """A layer of depth h in rigid rotation ω about the centre of a concave arc (R = 1 m, no
+    gravity, free-slip bed, traction-free top n = h) is a steady Navier–Stokes flow with
+    D(u) = 0 and p = ω² (r² − (R − h)²)/2: the bed normal stress is N = ω² h (2R − h)/2.  The
+    thin-layer theory of a curved bed gives N = h κ ū² (ū = ω (R − h/2) the depth mean, κ =
+    1/R), which differs by N/(h κ ū²) − 1 = (κh/2)/(1 − κh/2) = κh/2 + O((κh)²): the layer's
+    order.  Measured on 20×2, 40×4, 80×8 cells: the FEM bed pressure's error falls 4x a
+    halving (−1.1e-3, −5.5e-4, −2.7e-4 relative on 40×4 for h = 0.2, 0.1, 0.05 m); the test
+    asks 40×4 for 3e-3 (three times the largest) and the thin-layer difference within
+    (κh)²/2 + 3e-3 of κh/2."""
+    R, omega = 1.0, 2.0
+    bed = BedCurve(20.0, [Bend(0.0, R, -20.0)])
+    L = R * math.radians(40.0)
+    disc = get_scheme(PAIR)(L, depth, 40, 4, bed=bed)
+    rotation = _cartesian_dofs(disc, lambda x, z: -omega * (z - R), lambda x, z: omega * x)
+    zero = np.zeros(disc.n_dofs)
+    system = disc.assemble(np.arange(disc.ncells), rotation, zero, np.inf, (0.0, 0.0),
+                           lambda s: s, viscosity_field=lambda x, z: np.full_like(x, 0.01))
+    ends = disc.velocity_dofs_where(lambda s, n: np.isclose(s, 0.0) | np.isclose(s, L))
+    fixed = np.union1d(ends, disc.bed_dofs(component=1))
+    xh = solve_constrained(system.matrix, system.rhs, system.active, fixed, rotation[fixed])
+    n_bed = disc.pressure_at(xh, np.array([[L / 2, 0.0]]))[0]
+    exact = omega ** 2 * depth * (2 * R - depth) / 2
+    assert abs(n_bed / exact - 1) < 3e-3
+    kh = depth / R
+    thin_layer = depth * (omega * (R - depth / 2)) ** 2 / R
+    assert abs(n_bed / thin_layer - 1 - kh / 2) < kh ** 2 / 2 + 3e-3
