@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .bed_geometry import bed_curve_of
 from .grading import is_graded
 from .rundir import RunDirectory, RunDirectoryError, _new_file_mode, read_field_step
 from .scales import H_REF, Scales, froude_number, time_scale, velocity_scale
@@ -70,6 +71,39 @@ class Run(RunDirectory):
         self.name = self.case.case.name
         self.law = self.case.basal.law
         self.delta = self.case.basal.friction_angle_deg
+        #: the bed of a curved-bed case (None on a straight bed): its fields are drawn in
+        #: the physical plane (:meth:`physical`), its tables along the arc length s
+        bed = bed_curve_of(geo)
+        self.bed = None if bed.straight else bed
+
+    def physical(self, x, z):
+        """(ξ, η)/L: grid points (m; x = s, z = n on a curved bed) in the true horizontal and
+        vertical, scaled by L, for the drawings of a curved-bed run (x/L, z/H on a straight
+        bed, the slope-aligned view of the paper's figures)."""
+        x, z = np.asarray(x, dtype=float), np.asarray(z, dtype=float)
+        if self.bed is None:
+            return x / self.L, z / self.H
+        X, Z = self.bed.map(x, z)
+        c, s = math.cos(self.zeta), math.sin(self.zeta)
+        return (X * c + Z * s) / self.L, (-X * s + Z * c) / self.L
+
+    def grid_points(self, points, cells):
+        """The vertices of fields.xdmf in grid coordinates: the file's own on a straight bed;
+        on a curved one (whose file holds the mapped vertices) the case's grid lines in the
+        writer's order (``MeshQuad.init_tensor``: x slowest)."""
+        if self.bed is None:
+            return points
+        from .grading import mesh_lines
+        m, g = self.case.mesh, self.case.geometry
+        xs, zs = mesh_lines(self.case)
+        xs = np.linspace(0.0, g.length, m.nx + 1) if xs is None else xs
+        zs = np.linspace(0.0, g.height, m.nz + 1) if zs is None else zs
+        X, Z = np.meshgrid(xs, zs, indexing="ij")
+        logical = np.column_stack([X.ravel(), Z.ravel()])
+        if len(logical) != len(points):
+            raise ValueError(f"{self.fields_path}: {len(points)} vertices, not the "
+                             f"{len(logical)} of the case's grid")
+        return logical
 
     @property
     def label(self) -> str:
@@ -98,7 +132,7 @@ class Run(RunDirectory):
         """(the vertex grid, list of (t, point data, cell data)) of fields.xdmf, all steps
         (:meth:`femchute.rundir.RunDirectory.read_fields`)."""
         points, cells, steps = self.read_fields()
-        return _Grid(points, cells), steps
+        return _Grid(self.grid_points(points, cells), cells), steps
 
     @property
     def field_times(self) -> np.ndarray:
@@ -121,7 +155,8 @@ class Run(RunDirectory):
         read one step at a time through meshio's XDMF TimeSeriesReader (memory holds one
         step; for the animation)."""
         with self.fields_reader() as r:
-            grid = _Grid(*r.read_points_cells())
+            points, cells = r.read_points_cells()
+            grid = _Grid(self.grid_points(points, cells), cells)
             for k in range(r.num_steps):
                 yield grid.step(self, *read_field_step(r, k))
 
@@ -413,10 +448,16 @@ def _draw_surface(ax, r, t, shade=None):
     ``shade``: a colour to fill the material with."""
     from matplotlib.patches import Polygon
     xs, hs = surface_line(r, t)
+    if r.bed is not None:               # the line along the curved surface, and the bed
+        xs = _subdivide(xs, 8)
+        hs = np.interp(xs, *surface_line(r, t))
+        ax.plot(*r.physical(xs, 0.0 * xs), color="0.3", lw=1.2, gid="bed")
+    px, pz = r.physical(xs, hs)
+    bx, bz = r.physical(xs, 0.0 * xs)
     if shade is not None:
-        ax.fill_between(xs / r.L, 0, hs / r.H, color=shade, lw=0)
-    ax.plot(xs / r.L, hs / r.H, color="k", lw=0.8, gid="surface")
-    outline = np.column_stack([np.r_[xs, xs[-1], xs[0]] / r.L, np.r_[hs, 0.0, 0.0] / r.H])
+        ax.fill(np.r_[px, bx[::-1]], np.r_[pz, bz[::-1]], color=shade, lw=0)
+    ax.plot(px, pz, color="k", lw=0.8, gid="surface")
+    outline = np.column_stack([np.r_[px, bx[::-1]], np.r_[pz, bz[::-1]]])
     return Polygon(outline, closed=True, transform=ax.transData)
 
 
@@ -427,11 +468,11 @@ def _field_below_surface(ax, r, t, X, Z, V, cmap, vlim, contour=None):
     Xs, Zs, C = below_surface(r, t, X, Z, V)
     vmin, vmax = vlim(C.compressed()) if callable(vlim) else vlim
     clip = _draw_surface(ax, r, t)
-    m = ax.pcolormesh(Xs / r.L, Zs / r.H, C, cmap=cmap, vmin=vmin, vmax=vmax, shading="flat")
+    m = ax.pcolormesh(*r.physical(Xs, Zs), C, cmap=cmap, vmin=vmin, vmax=vmax, shading="flat")
     m.set_clip_path(clip)
     if contour is not None and C.count() and C.min() < contour < C.max():
         Xc, Zc = 0.5 * (Xs[1:, 1:] + Xs[:-1, :-1]), 0.5 * (Zs[1:, 1:] + Zs[:-1, :-1])
-        cs = ax.contour(Xc / r.L, Zc / r.H, C, levels=[contour], colors="w", linewidths=1.2)
+        cs = ax.contour(*r.physical(Xc, Zc), C, levels=[contour], colors="w", linewidths=1.2)
         cs.set_clip_path(clip)
         ax.clabel(cs, fmt=f"Fr = {contour:g}", fontsize=7)
     return m
@@ -654,9 +695,28 @@ def _speed_vectors(ax, r, t, X, Z, F, columns):
     step = max(1, Xc.shape[0] // columns)
     sel[np.arange(Xc.shape[0]) % step != step // 2, :] = False
     sel[:, 1::2] = False
-    ax.quiver(Xc[sel] / r.L, Zc[sel] / r.H, _cell_mean(F["u"])[sel] / r.U,
-              _cell_mean(F["w"])[sel] / r.U, angles="uv", scale_units="inches", scale=3.0,
-              width=0.002, color="w")
+    u, w = _cell_mean(F["u"])[sel] / r.U, _cell_mean(F["w"])[sel] / r.U
+    if r.bed is not None:               # (u_s, u_n) -> the true horizontal and vertical
+        angle = r.bed.angle(Xc[sel]) - r.zeta
+        u, w = u * np.cos(angle) - w * np.sin(angle), u * np.sin(angle) + w * np.cos(angle)
+    ax.quiver(*r.physical(Xc[sel], Zc[sel]), u, w, angles="uv", scale_units="inches",
+              scale=3.0, width=0.002, color="w")
+
+
+def _frame_axes(ax, r, top):
+    """Axis limits: the channel 0 ≤ x̂ ≤ 1, 0 ≤ ẑ ≤ top on a straight bed; the domain's
+    physical extent at equal scales on a curved one."""
+    if r.bed is None:
+        ax.set_ylim(0, top)
+        ax.set_xlim(0, 1)
+        return
+    g = r.case.geometry
+    s = np.linspace(0.0, g.length, 400)
+    bx, bz = r.physical(s, 0.0 * s)
+    tx, tz = r.physical(s, np.full_like(s, g.height))
+    ax.set_xlim(min(bx.min(), tx.min()), max(bx.max(), tx.max()))
+    ax.set_ylim(min(bz.min(), tz.min()), max(bz.max(), tz.max()))
+    ax.set_aspect("equal")
 
 
 def snapshots(run, out, times=SNAPSHOT_TIMES, columns=25) -> Path:
@@ -681,12 +741,11 @@ def snapshots(run, out, times=SNAPSHOT_TIMES, columns=25) -> Path:
         m = _field_below_surface(ax, r, t, X, Z, _speed(r, F), "viridis", (0.0, vmax))
         _speed_vectors(ax, r, t, X, Z, F, columns)
         ax.set_title(f"({'abcdefghij'[k]}) t̂ = {t / r.T:.2f}", fontsize=9, loc="left")
-        ax.set_ylim(0, 1.4)
-        ax.set_xlim(0, 1)
+        _frame_axes(ax, r, 1.4)
     for ax in axes[-1]:
-        ax.set_xlabel("x̂ = x/L")
+        ax.set_xlabel("x̂ = x/L" if r.bed is None else "horizontal ξ/L")
     for ax in axes[:, 0]:
-        ax.set_ylabel("ẑ = z/H")
+        ax.set_ylabel("ẑ = z/H" if r.bed is None else "vertical η/L")
     fig.suptitle(f"Fig. {snapshot_figure_number(r)}: flow from release, {r.label}", fontsize=10)
     if m is not None:
         fig.colorbar(m, ax=axes.ravel().tolist(), label="speed |u|/U,  U = √(gL)", pad=0.01)
@@ -734,14 +793,18 @@ def animate(run, out, fps=8, dpi=100) -> Path:
     fig, ax = plt.subplots(figsize=(8.0, 3.0), layout="constrained")
     fig.colorbar(ScalarMappable(Normalize(0.0, vmax), "viridis"), ax=ax, pad=0.01,
                  label="speed |u|/U,  U = √(gL)")
-    ax.set(xlim=(0, 1), ylim=(0, max(1.05, 1.1 * hmax)), xlabel="channel position x̂ = x/L",
-           ylabel="ẑ = z/H")
+    if r.bed is None:
+        ax.set(xlim=(0, 1), ylim=(0, max(1.05, 1.1 * hmax)),
+               xlabel="channel position x̂ = x/L", ylabel="ẑ = z/H")
+    else:
+        _frame_axes(ax, r, None)
+        ax.set(xlabel="horizontal ξ/L", ylabel="vertical η/L")
     out = Path(out)
     writer = _gif_writer(fps)
     try:
         with _atomic_output(out) as tmp, writer.saving(fig, str(tmp), dpi):
             for t, X, Z, F, _ in r.field_steps():
-                for artist in [*ax.collections, *ax.lines]:
+                for artist in [*ax.collections, *ax.lines, *ax.patches]:
                     artist.remove()
                 _field_below_surface(ax, r, t, X, Z, _speed(r, F), "viridis", (0.0, vmax))
                 ax.set_title(f"{r.label} ({r.name}):  t = {t:.3f} s,  t/T = {t / T:.2f}",

@@ -332,3 +332,36 @@ def test_the_bed_normal_stress_of_a_layer_turning_on_an_arc_has_the_centripetal_
     kh = depth / R
     thin_layer = depth * (omega * (R - depth / 2)) ** 2 / R
     assert abs(n_bed / thin_layer - 1 - kh / 2) < kh ** 2 / 2 + 3e-3
+
+
+def test_a_curved_bed_run_is_written_and_drawn_in_the_physical_plane(tmp_path):
+    """The fields hold the mapped vertices (ParaView shows the basin); the snapshots draw the
+    bed and the surface in the true horizontal and vertical, where the pool's surface is
+    level."""
+    from femchute import plots
+    from femchute.cases import load_case
+    from femchute.rundir import RunDirectory
+    from femchute.run import run_case
+    case = load_case("cases/verification/curved-basin-pool.toml",
+                     ["mesh.nx=16", "mesh.nz=3", "time.end=0.02", "output.every=0.01"])
+    run_case(case, tmp_path / "run")
+    points, _, _ = RunDirectory(tmp_path / "run").read_fields()
+    X = np.stack(BedCurve(30.0, [Bend(0.0, 1.5, -30.0)]).map(
+        *plots.Run(tmp_path / "run").grid_points(points, None).T), axis=1)
+    assert np.allclose(points[:, :2], X, atol=(1.5708 / 16) ** 3 / 1.5 ** 2)
+    written = plots.snapshots(tmp_path / "run", tmp_path / "figs", times=[0.01])
+    assert written.is_file() and written.stat().st_size > 0
+    r = plots.Run(tmp_path / "run")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots()
+    t = r.field_times[-1]
+    plots._draw_surface(ax, r, t)
+    height = [ln for ln in ax.get_lines() if ln.get_gid() == "surface"][0].get_ydata() * r.L
+    # the level is 0.25 m above the lowest point, R (1 − cos 30°) = 0.201 m below the rims:
+    # 0.049 m above them (the start of the bed, height 0); drawn from the column depths of a
+    # 16 × 3 grid it is level to a cell height (0.1 m) and at the level on average to 0.02 m
+    assert np.ptp(height) < 0.1 and abs(height.mean() - (0.25 - 1.5 * (1 - math.cos(
+        math.pi / 6)))) < 0.02, height
+    plt.close(fig)
