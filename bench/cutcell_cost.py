@@ -20,7 +20,7 @@ times a git worktree of an older commit), and prints the wall time, steps, linea
 
   assembly      disc.assemble, everything below included (the stepper's timer)
    cut-cells    TaylorHoodQ2Q1._cut_matrices (cut bases, sub-cell contractions)
-   ghost        TaylorHoodQ2Q1._ghost_penalty
+   ghost        TaylorHoodQ2Q1._velocity_ghost_penalty_matrix
    bed          the bed friction / normal-force operators (_bed_terms, _cut_bed_terms)
    gather       TaylorHoodQ2Q1._gather (the COO -> CSR of the cell matrices)
   fluid-region  the surface's fluid_cells (the cut-cell quadrature of cutcell.fluid_region;
@@ -104,7 +104,7 @@ def worker(variant, nx, nz, out, profile_top, permc):
     acc: dict = {}
     disc, bed = sim.disc, sim.bed
     _timed(disc, "_cut_matrices", acc, "cut-cells")
-    _timed(disc, "_ghost_penalty", acc, "ghost")
+    _timed(disc, "_velocity_ghost_penalty_matrix", acc, "ghost")
     _timed(disc, "_bed_terms", acc, "bed")
     _timed(disc, "_cut_bed_terms", acc, "bed")
     _timed(disc, "_gather", acc, "gather")

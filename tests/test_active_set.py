@@ -301,7 +301,7 @@ def test_tensile_flags_move_with_the_bed_velocity():
 
 
 # ------------------------------------------------------------- the cut-cell assembly
-def _reference_ghost_penalty(disc, r, cells, cut_cells, nu_cut, inv_dt, n):
+def _reference_velocity_ghost_penalty_matrix(disc, r, cells, cut_cells, nu_cut, inv_dt, n):
     """The ghost penalty as it was before the cut-cell rework (a per-face Python loop over a
     dict of the cut cells' ν_eff, every entry of the 36 × 36 face matrices scattered)."""
     nz = disc.nz
@@ -321,8 +321,8 @@ def _reference_ghost_penalty(disc, r, cells, cut_cells, nu_cut, inv_dt, n):
             continue
         nu_f = np.array([0.5 * (nu_of.get(e, nu_of.get(e + step, 0.0))
                                 + nu_of.get(e + step, nu_of.get(e, 0.0))) for e in A])
-        c1 = disc.ghost_penalty * (nu_f * h + h**3 * inv_dt)
-        c2 = disc.ghost_penalty * (nu_f * h**3 + h**5 * inv_dt)
+        c1 = disc.ghost_penalty_coefficient * (nu_f * h + h**3 * inv_dt)
+        c2 = disc.ghost_penalty_coefficient * (nu_f * h**3 + h**5 * inv_dt)
         dofs = np.concatenate([r["udofs"][:, A], r["udofs"][:, A + step]])
         vals.append((c1[:, None, None] * G1 + c2[:, None, None] * G2))
         rows.append(np.broadcast_to(dofs.T[:, :, None], (len(A), 36, 36)))
@@ -348,8 +348,9 @@ def test_vectorised_ghost_penalty_equals_the_reference(seed):
     nu_cut = rng.uniform(0.01, 4.0, len(cut.cells))
     r = d._reference()
     n = d.n_dofs
-    ref, mag, count = _reference_ghost_penalty(d, r, region.cells, cut.cells, nu_cut, 50.0, n)
-    new = d._ghost_penalty(r, region.cells, cut.cells, nu_cut, 50.0, n)
+    ref, mag, count = _reference_velocity_ghost_penalty_matrix(d, r, region.cells, cut.cells,
+                                                               nu_cut, 50.0, n)
+    new = d._velocity_ghost_penalty_matrix(r, region.cells, cut.cells, nu_cut, 50.0, n)
     diff = abs(new - ref).tocsr()
     bound = (2 * U * (count + 2 * count.sign()).multiply(mag)).tocsr()
     excess = (diff - bound).tocsr()

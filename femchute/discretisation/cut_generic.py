@@ -34,7 +34,7 @@ from ..cutcell import FluidRegion, require_region
 from .assembly import at_points, bed_coefficients, effective_viscosity, has_bed_terms, sorted_union
 from .system import StepSystem
 
-__all__ = ["assemble_cut", "basis_at", "ghost_penalty", "reference_points"]
+__all__ = ["assemble_cut", "basis_at", "ghost_penalty_matrix", "reference_points"]
 
 
 def reference_points(disc, elems, xg):
@@ -186,7 +186,7 @@ def _element_areas(disc, elems):
     return hx * hz
 
 
-def ghost_penalty(disc, cut_elems, active_elems, nu_of, inv_dt, n):
+def ghost_penalty_matrix(disc, cut_elems, active_elems, nu_of, inv_dt, n):
     """The ghost-penalty matrix (module docstring) on the faces of ``cut_elems``; ``nu_of``
     (n_elements,) the mean ν_eff of the cut elements' fluid parts, NaN elsewhere."""
     faces, A, B = _faces(disc, cut_elems, active_elems)
@@ -210,7 +210,7 @@ def ghost_penalty(disc, cut_elems, active_elems, nu_of, inv_dt, n):
     nA, nB = nu_of[A], nu_of[B]
     nu_f = 0.5 * (np.where(np.isnan(nA), nB, nA) + np.where(np.isnan(nB), nA, nB))
     nu_f = np.nan_to_num(nu_f)
-    gamma = disc.ghost_penalty
+    gamma = disc.ghost_penalty_coefficient
     udofs = disc.velocity_basis.element_dofs
     dofs = np.concatenate([udofs[:, A], udofs[:, B]])
     G = 0.0
@@ -219,15 +219,16 @@ def ghost_penalty(disc, cut_elems, active_elems, nu_of, inv_dt, n):
         c = gamma * (nu_f * h ** (2 * k - 1) + h ** (2 * k + 1) * inv_dt)
         G = G + np.einsum("f,facq,fbcq,q->fab", c * length, J, J, gw, optimize=True)
     G = sp.csr_matrix((np.ravel(G), (_rows(dofs, dofs), _cols(dofs, dofs))), shape=(n, n))
-    return G + _pressure_ghost_penalty(disc, A, B, xq, normal, h, length, gw, nu_f, inv_dt, n)
+    return G + _pressure_ghost_penalty_matrix(disc, A, B, xq, normal, h, length, gw, nu_f,
+                                              inv_dt, n)
 
 
-def _pressure_ghost_penalty(disc, A, B, xq, normal, h, length, gw, nu_f, inv_dt, n):
+def _pressure_ghost_penalty_matrix(disc, A, B, xq, normal, h, length, gw, nu_f, inv_dt, n):
     """The pressure block of the ghost penalty, −γ_p Σ_F Σ_j h^{2j+1}/(ν_F + h²/Δt)
     ∫_F [∂ⁿʲp][∂ⁿʲq] ds: j = 1 for a continuous pressure (its jump is zero), j = 0, 1 for a
     discontinuous one.  The first normal derivative is the difference quotient of the values
     at the face and ½ h inside, exact for the shipped pressures (linear along the normal)."""
-    gamma = disc.pressure_ghost_penalty
+    gamma = disc.pressure_ghost_penalty_coefficient
     if not gamma:
         return sp.csr_matrix((n, n))
 
@@ -289,7 +290,7 @@ def assemble_cut(disc, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity
         kept = g["area"] >= floor * cell_area / disc.elements_per_cell
         active += [g["ud"], g["pd"][:, kept]]
     cut_elems = np.concatenate([g["elems"] for g in groups])
-    base = base + ghost_penalty(disc, cut_elems, disc.mesh_elements(cells), nu_of, inv_dt, n)
+    base = base + ghost_penalty_matrix(disc, cut_elems, disc.mesh_elements(cells), nu_of, inv_dt, n)
     if len(cut.bed_cells):
         fc, nc = _bed_terms(disc, cut, x_adv, x_old, visc, friction_of, n, zero)
         friction, normal = friction + fc, normal + nc

@@ -57,8 +57,8 @@ class StructuredLattice(Discretisation):
     (and nothing else of it besides the members of :class:`Discretisation`):
     ``velocity_basis``, ``pressure_basis`` (the scikit-fem bases on the whole mesh, for
     ``element_dofs``, ``Nbfun`` and the mapping), :meth:`mesh_elements`, :meth:`cut_groups`,
-    :meth:`cut_bed_elements`, ``elements_per_cell``, ``ghost_penalty``,
-    ``pressure_ghost_penalty`` and ``pressure_continuous``
+    :meth:`cut_bed_elements`, ``elements_per_cell``, ``ghost_penalty_coefficient``,
+    ``pressure_ghost_penalty_coefficient`` and ``pressure_continuous``
     (docs/theory-surface.md, "Cut cells").
     """
 
@@ -230,12 +230,12 @@ class StructuredLattice(Discretisation):
 
     #: ghost-penalty coefficient γ of the cut cells, shared by the generic and the fast
     #: assembly (docs/theory-surface.md, "Cut cells")
-    ghost_penalty = 0.1
+    ghost_penalty_coefficient = 0.1
     #: coefficient γ_p of the pressure ghost penalty −γ_p Σ_F h³/(ν_F + h²/Δt) ∫_F [∂ₙp][∂ₙq]
     #: on the same faces (docs/theory-surface.md, "Cut cells"): without it the pressure dofs
     #: of a small cut are held only by its sliver of fluid and take extrapolated values of
     #: several ρ g H (which a pressure-dependent yield stress then sees)
-    pressure_ghost_penalty = 0.1
+    pressure_ghost_penalty_coefficient = 0.1
     #: whether the pressure is continuous (its face jump is zero, so only the jump of its
     #: normal derivative is penalised)
     pressure_continuous = True

@@ -211,8 +211,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         vals = np.concatenate([Ae.ravel(), De.transpose(0, 2, 1).ravel(), De.ravel()])
         base = self._gather(cells, rows_cols, vals, n)
         if cut is not None:
-            base = (base + self._ghost_penalty(r, cells, cut.cells, nu_c, inv_dt, n)
-                    + self._pressure_ghost_penalty(r, cells, cut.cells, nu_c, inv_dt, n))
+            base = (base + self._velocity_ghost_penalty_matrix(r, cells, cut.cells, nu_c, inv_dt, n)
+                    + self._pressure_ghost_penalty_matrix(r, cells, cut.cells, nu_c, inv_dt, n))
         rhs = (self._cell_rhs(r, ud, x_old, gravity, inv_dt, n, cells) if cut_terms is None
                else self._cut_rhs(r, ud, x_old, gravity, inv_dt, n, *cut_terms, cells=cells))
         active = self._gather_cache.get("active")
@@ -547,7 +547,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
             nu_b = np.where(is_cut[B], nu_cell[B], nu_cell[A])
             yield normal, h, A, B, 0.5 * (nu_a + nu_b)
 
-    def _ghost_penalty(self, r, cells, cut_cells, nu_cut, inv_dt, n):
+    def _velocity_ghost_penalty_matrix(self, r, cells, cut_cells, nu_cut, inv_dt, n):
         """Ghost penalty on the faces of cut cells with their active neighbours:
         γ Σ_F Σ_k (ν_F h^{2k−1} + h^{2k+1}/Δt) ∫_F [∂ⁿᵏu]·[∂ⁿᵏv] ds (k = 1, 2), which
         controls the velocity polynomial of a cell with a small fluid part from its
@@ -565,8 +565,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
                 rows.append(dofs[:, a_idx].ravel())
                 cols.append(dofs[:, b_idx].ravel())
                 continue
-            c1 = self.ghost_penalty * (nu_f * h + h**3 * inv_dt)
-            c2 = self.ghost_penalty * (nu_f * h**3 + h**5 * inv_dt)
+            c1 = self.ghost_penalty_coefficient * (nu_f * h + h**3 * inv_dt)
+            c2 = self.ghost_penalty_coefficient * (nu_f * h**3 + h**5 * inv_dt)
             vals.append((c1[:, None] * g1[None, :] + c2[:, None] * g2[None, :]).ravel())
             rows.append(dofs[:, a_idx].ravel())
             cols.append(dofs[:, b_idx].ravel())
@@ -575,12 +575,12 @@ class TaylorHoodQ2Q1(Q2Lattice):
         return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
                                                      np.concatenate(cols))), shape=(n, n))
 
-    def _pressure_ghost_penalty(self, r, cells, cut_cells, nu_cut, inv_dt, n):
+    def _pressure_ghost_penalty_matrix(self, r, cells, cut_cells, nu_cut, inv_dt, n):
         """The pressure block of the ghost penalty on the same faces,
         −γ_p Σ_F h³/(ν_F + h²/Δt) ∫_F [∂ₙp][∂ₙq] ds (the Q1 pressure is continuous, so
         only its normal derivative jumps); it vanishes on a pressure linear across the face
         (hydrostatic).  Equal to the generic assembly's (``cut_generic``) to round-off."""
-        if not self.pressure_ghost_penalty:
+        if not self.pressure_ghost_penalty_coefficient:
             return sp.csr_matrix((n, n))
         rows, cols, vals = [], [], []
         for normal, h, A, B, nu_f in self._cut_faces(cells, cut_cells, nu_cut):
@@ -590,7 +590,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
                 sc = np.concatenate([np.repeat(1.0 / hA[:, None], 4, 1),
                                      np.repeat(1.0 / hB[:, None], 4, 1)], axis=1)
                 G = G[None] * sc[:, :, None] * sc[:, None, :] * length[:, None, None]
-            c = -self.pressure_ghost_penalty * h**3 / (nu_f + h**2 * inv_dt)
+            c = -self.pressure_ghost_penalty_coefficient * h**3 / (nu_f + h**2 * inv_dt)
             dofs = np.concatenate([r["pdofs"][:, A], r["pdofs"][:, B]]).T + self.n_velocity
             vals.append((c[:, None, None] * G[None]).ravel())
             rows.append(np.repeat(dofs, 8, axis=1).ravel())
@@ -642,7 +642,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
                            (2, g2, nu_f * h**3 + h**5 * inv_dt)):
             sa = np.where(side_a[None, :], hB[:, None] ** -k, hA[:, None] ** -k)
             sb = np.where(side_b[None, :], hB[:, None] ** -k, hA[:, None] ** -k)
-            out = out + (self.ghost_penalty * coef * length)[:, None] * g[None, :] * sa * sb
+            gamma = self.ghost_penalty_coefficient
+            out = out + (gamma * coef * length)[:, None] * g[None, :] * sa * sb
         return out.ravel()
 
     def _face_jump_entries(self, normal: int):
