@@ -149,9 +149,9 @@ class Simulation:
 
         def hydrostatic(X, Z):
             return g_cos * np.maximum(np.interp(X, centres, depth) - Z, 0.0)
-        nu = self.disc.n_velocity
+        n_vel = self.disc.n_velocity
         out = x.copy()
-        out[nu:] = self.disc.interpolate(pressure=hydrostatic)[nu:]
+        out[n_vel:] = self.disc.interpolate(pressure=hydrostatic)[n_vel:]
         return out
 
     def _dirichlet_conditions(self):
@@ -199,7 +199,7 @@ class Simulation:
         of a cut cell's dry part hold the extrapolation of its polynomial from the fluid
         part (up to (1/φ)² times its values for a fluid fraction φ), which moves no
         material: bounding Δt by them let one dry corner shrink Δt by 10⁴ in 50 steps."""
-        nu = self.disc.n_velocity
+        n_vel = self.disc.n_velocity
         x = self.x if x is None else x
         if self.surface.moves_material:
             positions = self.surface.markers.positions
@@ -208,8 +208,8 @@ class Simulation:
             u = max(np.abs(vel[:, 0]).max(initial=0.0), u_floor)
             w = np.abs(vel[:, 1]).max(initial=0.0)
         else:
-            u = max(np.abs(x[0:nu:2]).max(initial=0.0), u_floor)
-            w = np.abs(x[1:nu:2]).max(initial=0.0)
+            u = max(np.abs(x[0:n_vel:2]).max(initial=0.0), u_floor)
+            w = np.abs(x[1:n_vel:2]).max(initial=0.0)
         if self.disc.graded:
             return self._graded_courant_rate(x, u_floor)
         return max(u / self.disc.dx, w / self.disc.dz)
@@ -218,15 +218,15 @@ class Simulation:
         """:meth:`courant_rate` on a graded grid: per cell, max(|u|/Δx_i, |w|/Δz_j) of each
         marker over the cell that holds it (of each velocity node over the smallest cell
         that touches it, for a layer), and the inflow floor over the inlet column."""
-        nu, g = self.disc.n_velocity, self.grid
+        n_vel, g = self.disc.n_velocity, self.grid
         if self.surface.moves_material:
             pts = self.surface.markers.positions
             vel = (np.asarray(self.disc.velocity_at(x, pts)) if len(pts) else np.zeros((0, 2)))
             i, j = g.locate(pts)
             hx, hz = g.widths[i], g.heights[j]
         else:
-            loc = self.disc.velocity_dof_locations()[:, 0:nu:2]
-            vel = np.column_stack([x[0:nu:2], x[1:nu:2]])
+            loc = self.disc.velocity_dof_locations()[:, 0:n_vel:2]
+            vel = np.column_stack([x[0:n_vel:2], x[1:n_vel:2]])
             sizes = []
             for eps in (-1e-9, 1e-9):       # the cells on either side of a node on a line
                 i, j = g.locate(loc.T + eps * np.array([g.length, g.height]))
@@ -491,7 +491,7 @@ class Simulation:
         if courant is None:                     # a step without fluid cells
             courant = self.dt_last * self.courant_rate()
         if courant > 1.0:
-            nu = self.disc.n_velocity
+            n_vel = self.disc.n_velocity
             raise SimulationError(f"Courant number {courant:.3g} > 1 after step {self.steps} "
                                   f"at t = {self.t:.6g} s (largest velocity dof "
-                                  f"{np.abs(self.x[:nu]).max():.3g} m/s): the run blew up")
+                                  f"{np.abs(self.x[:n_vel]).max():.3g} m/s): the run blew up")

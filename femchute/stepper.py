@@ -199,7 +199,7 @@ def step_sweeps(problem, region: FluidRegion, x_start, x_mass, dt_mass, friction
     disc, bed_law = problem.disc, problem.bed
     rep = disc.representative
     x_lin = x_start                       # the linearisation point of the current sweep
-    nu = disc.n_velocity
+    n_vel = disc.n_velocity
     picard_iterations = problem.picard_iterations
     max_sweeps = picard_iterations + bed_law.max_iterations
     picard_done = 0
@@ -207,7 +207,7 @@ def step_sweeps(problem, region: FluidRegion, x_start, x_mass, dt_mass, friction
     ordering = "minimum-degree"           # every fluid region (femchute.linsolve)
     x_new = x_start
     updater = _row_updater(problem, ordering)
-    if problem.start_viscosity is not None and _strain_free(x_start, nu):
+    if problem.start_viscosity is not None and _strain_free(x_start, n_vel):
         x_lin = _start_predictor(problem, region, x_start, x_mass, dt_mass, friction,
                                  rep, ordering, info)
 
@@ -243,8 +243,8 @@ def step_sweeps(problem, region: FluidRegion, x_start, x_mass, dt_mass, friction
             reaction = _to_full(system.base @ x_new - system.rhs, rep)
             normal = _to_full(system.normal_force @ x_new, rep)
         changed = bed_law.update(x_new, reaction, normal, system.active)
-        info.picard_change = (_norm(x_new[:nu] - x_lin[:nu])
-                              / max(_norm(x_new[:nu]), 1e-300))
+        info.picard_change = (_norm(x_new[:n_vel] - x_lin[:n_vel])
+                              / max(_norm(x_new[:n_vel]), 1e-300))
         if changed:
             continue                      # same linearisation, new friction / stuck dofs
         picard_done += 1

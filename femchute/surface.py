@@ -184,10 +184,10 @@ class MarkerTracked(FreeSurface):
     def extend(self, disc, x, solved_dofs, fixed):
         """Velocity extension (docs/theory-surface.md): dofs neither solved nor fixed take the
         mean of their valued lattice neighbours, a few node layers outward."""
-        nu = disc.n_velocity
-        known = np.zeros(nu, dtype=bool)
-        known[solved_dofs[solved_dofs < nu]] = True
-        known[fixed[fixed < nu]] = True
+        n_vel = disc.n_velocity
+        known = np.zeros(n_vel, dtype=bool)
+        known[solved_dofs[solved_dofs < n_vel]] = True
+        known[fixed[fixed < n_vel]] = True
         x_ext, _ = disc.extend_velocity(x, np.flatnonzero(known))
         return x_ext
 

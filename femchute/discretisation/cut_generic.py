@@ -88,9 +88,9 @@ def _group_terms(disc, group, x_adv, x_old, inv_dt, gravity, visc):
     """Matrix entries, right-hand side and per-element data of one group of cut elements
     (elems, cells, s, t, w) integrated over their fluid parts."""
     elems, cells, s, t, w = group
-    nu = disc.n_velocity
+    n_vel = disc.n_velocity
     ud = disc.velocity_basis.element_dofs[:, elems]                          # (nl, m)
-    pd = disc.pressure_basis.element_dofs[:, elems] + nu                     # (np, m)
+    pd = disc.pressure_basis.element_dofs[:, elems] + n_vel                  # (np, m)
     xg = _global_points(disc, cells, s, t)
     Phi, dPhi, Psi = basis_at(disc, elems, xg)
     xe = x_adv[ud].T
@@ -128,10 +128,10 @@ def _cols(a, b):
 def _bed_terms(disc, cut, x_adv, x_old, visc, friction_of, n, zero):
     """(friction, normal) of the wet parts of the cut cells' bed edges: ∫ c (p + 2 ν ∂x u_x)
     v_x ds (+ ∫ k u_x v_x ds) with c, k from ``friction_of`` (friction) or c = 1 (normal)."""
-    nu = disc.n_velocity
+    n_vel = disc.n_velocity
     elems = disc.cut_bed_elements(cut.bed_cells)
     ud = disc.velocity_basis.element_dofs[:, elems]
-    pd = disc.pressure_basis.element_dofs[:, elems] + nu
+    pd = disc.pressure_basis.element_dofs[:, elems] + n_vel
     xg = _global_points(disc, cut.bed_cells, cut.bed_s, np.zeros_like(cut.bed_s))
     Phi, dPhi, Psi = basis_at(disc, elems, xg)
     grad = np.einsum("ke,ekcdq->ecdq", x_adv[ud], dPhi)
@@ -247,9 +247,9 @@ def _pressure_ghost_penalty_matrix(disc, A, B, xq, normal, h, length, gw, nu_f, 
         J = np.concatenate([jA, -jB], axis=1)                            # (nf, 2 np, nq)
         c = -gamma * h ** power / (nu_f + h ** 2 * inv_dt)
         G = G + np.einsum("f,faq,fbq,q->fab", c * length, J, J, gw, optimize=True)
-    nu = disc.n_velocity
+    n_vel = disc.n_velocity
     pdofs = disc.pressure_basis.element_dofs
-    dofs = np.concatenate([pdofs[:, A], pdofs[:, B]]) + nu
+    dofs = np.concatenate([pdofs[:, A], pdofs[:, B]]) + n_vel
     return sp.csr_matrix((np.ravel(G), (_rows(dofs, dofs), _cols(dofs, dofs))), shape=(n, n))
 
 

@@ -269,14 +269,14 @@ class StructuredLattice(Discretisation):
         if viscosity_field is not None:
             X = np.array(basis.global_coordinates())
             return viscosity_field(X[0], X[1])
-        nu = self.n_velocity
-        g = basis.interpolate(x_adv[:nu]).grad
+        n_vel = self.n_velocity
+        g = basis.interpolate(x_adv[:n_vel]).grad
         def where(index):
             X = np.array(basis.global_coordinates())
             return at_points(X[0], X[1])(index)
         return effective_viscosity(viscosity_of,
                                    strain_rate_norm(g[0][0], g[0][1], g[1][0], g[1][1]),
-                                   lambda: np.array(pbasis.interpolate(x_adv[nu:])), where)
+                                   lambda: np.array(pbasis.interpolate(x_adv[n_vel:])), where)
 
     def assemble_generic(self, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity_of,
                          friction_of=None, viscosity_field=None) -> StepSystem:
@@ -301,9 +301,9 @@ class StructuredLattice(Discretisation):
         active_cells = np.asarray(region.cells, dtype=np.int64)
         e = self._bases(active_cells)
         ub, fbu, fbp = e["ub"], e["fbu"], e["fbp"]
-        nu, npr = self.n_velocity, self.n_pressure
+        n_vel, npr = self.n_velocity, self.n_pressure
         visc = (x_adv, viscosity_of, viscosity_field)
-        ua = ub.interpolate(x_adv[:nu])
+        ua = ub.interpolate(x_adv[:n_vel])
         nu_q = self._viscosity_at_quadrature(ub, e["pb"], *visc)
         A = asm(forms.viscous, ub, nu=nu_q) + asm(forms.convection, ub, a=np.array(ua))
         A = A + e["M"] / dt
@@ -311,9 +311,9 @@ class StructuredLattice(Discretisation):
         gkey = (float(gravity[0]), float(gravity[1]))
         if gkey not in e["loads"]:
             e["loads"][gkey] = asm(forms.body_force, ub, gx=gkey[0], gz=gkey[1])
-        rhs = np.zeros(nu + npr)
-        rhs[:nu] = e["loads"][gkey] + e["M"] @ x_old[:nu] / dt
-        zero = sp.csr_matrix((nu + npr, nu + npr))
+        rhs = np.zeros(n_vel + npr)
+        rhs[:n_vel] = e["loads"][gkey] + e["M"] @ x_old[:n_vel] / dt
+        zero = sp.csr_matrix((n_vel + npr, n_vel + npr))
         if fbu is None:
             return StepSystem(base, zero, zero, rhs, e["active"])
         nu_f = self._viscosity_at_quadrature(fbu, fbp, *visc)
@@ -324,13 +324,13 @@ class StructuredLattice(Discretisation):
             Bv = asm(forms.bed_normal_viscous, fbu, c=c, nu=nu_f)
             if k is not None:
                 Bv = Bv + asm(bed_drag, fbu, k=k)
-            return sp.bmat([[Bv, Bp], [sp.csr_matrix((npr, nu)), None]], format="csr")
+            return sp.bmat([[Bv, Bp], [sp.csr_matrix((npr, n_vel)), None]], format="csr")
 
         normal = bed_operator(ones)
         if friction_of is None:
             return StepSystem(base, zero, normal, rhs, e["active"])
         xq = np.array(fbu.global_coordinates())[0]
-        ubed = np.array(fbu.interpolate(x_old[:nu]))[0]
+        ubed = np.array(fbu.interpolate(x_old[:n_vel]))[0]
         c, k = bed_coefficients(friction_of, xq, ubed)
         friction = bed_operator(c, k) if has_bed_terms(c, k) else zero
         return StepSystem(base, friction, normal, rhs, e["active"])

@@ -185,10 +185,10 @@ class TaylorHoodQ2Q1(Q2Lattice):
         r = self._reference()
         cut = require_region(region, "TaylorHoodQ2Q1.assemble_region").cut
         cells = np.asarray(region.cells, dtype=np.int64)
-        nu, npr = self.n_velocity, self.n_pressure
-        n = nu + npr
+        n_vel, npr = self.n_velocity, self.n_pressure
+        n = n_vel + npr
         ud = r["udofs"][:, cells]                                  # (18, ne)
-        pd = r["pdofs"][:, cells] + nu                             # (4, ne)
+        pd = r["pdofs"][:, cells] + n_vel                          # (4, ne)
         inv_dt = 0.0 if not np.isfinite(dt) else 1.0 / dt
         if self.graded:
             Ae, De = self._graded_cell_matrices(r, x_adv[ud], inv_dt, viscosity_of, x_adv[pd],
@@ -267,8 +267,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         the cut cells' wet-part points: u_x values bPhi (nb, 18, nq), ∂x u_x bdx (nb, 18, nq),
         pressure values bPsi (nb, 4, nq), weights bw (nb, nq), x_q, uⁿ_b and ν_eff there (from
         |D| and, if the rheology needs it, the pressure of x_adv at the points)."""
-        nu_dofs = self.n_velocity
-        bud, bpd = r["udofs"][:, cells], r["pdofs"][:, cells] + nu_dofs
+        n_vel = self.n_velocity
+        bud, bpd = r["udofs"][:, cells], r["pdofs"][:, cells] + n_vel
         nb = len(cells)
         if cut is None and self.graded:         # bed edges of row 0: r_z = 1, r_x per column
             rx = r["rx"][cells // self.nz]
@@ -371,22 +371,23 @@ class TaylorHoodQ2Q1(Q2Lattice):
 
     def _cell_rhs(self, r, ud, x_old, gravity, inv_dt, n, cells=None):
         """Right-hand side: body force ∫ g·v and, for finite Δt, M uⁿ/Δt."""
-        nu = self.n_velocity
+        n_vel = self.n_velocity
         rhs = np.zeros(n)
         fe = gravity[0] * r["load"][0] + gravity[1] * r["load"][1]             # (18,)
         if self.graded:                                     # r_x r_z times cell 0's
             area = np.prod(self._cell_factors(r, cells), axis=0)              # (ne,)
             fe = fe[:, None] * area[None, :]
-            rhs[:nu] = np.bincount(ud.ravel(), weights=fe.ravel(), minlength=nu)
+            rhs[:n_vel] = np.bincount(ud.ravel(), weights=fe.ravel(), minlength=n_vel)
             if inv_dt:
                 me = inv_dt * (r["mass"] @ x_old[ud]) * area[None, :]
-                rhs[:nu] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=nu)
+                rhs[:n_vel] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=n_vel)
             return rhs
-        rhs[:nu] = np.bincount(ud.ravel(), weights=np.broadcast_to(fe[:, None], ud.shape).ravel(),
-                               minlength=nu)
+        rhs[:n_vel] = np.bincount(ud.ravel(),
+                                  weights=np.broadcast_to(fe[:, None], ud.shape).ravel(),
+                                  minlength=n_vel)
         if inv_dt:
             me = inv_dt * (r["mass"] @ x_old[ud])                                 # (18, ne)
-            rhs[:nu] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=nu)
+            rhs[:n_vel] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=n_vel)
         return rhs
 
     # ------------------------------------------------------------------ cut cells
@@ -659,7 +660,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
 
     def _cut_rhs(self, r, ud, x_old, gravity, inv_dt, n, idx, mass_cut, load_cut, cells=None):
         """:meth:`_cell_rhs` with the cut cells' load and mass over their fluid parts."""
-        nu = self.n_velocity
+        n_vel = self.n_velocity
         fe = np.repeat((gravity[0] * r["load"][0] + gravity[1] * r["load"][1])[:, None],
                        ud.shape[1], axis=1)                                  # (18, ne)
         area = np.prod(self._cell_factors(r, cells), axis=0) if self.graded else None
@@ -673,16 +674,16 @@ class TaylorHoodQ2Q1(Q2Lattice):
             me[:, idx] = inv_dt * np.einsum("eij,je->ie", mass_cut, x_old[ud[:, idx]])
             fe = fe + me
         rhs = np.zeros(n)
-        rhs[:nu] = np.bincount(ud.ravel(), weights=fe.ravel(), minlength=nu)
+        rhs[:n_vel] = np.bincount(ud.ravel(), weights=fe.ravel(), minlength=n_vel)
         return rhs
 
     def _bed_terms(self, r, bed_cells, x_adv, x_old, viscosity_of, n, zero):
         """(friction_for, normal): a function friction_of -> the bed friction matrix
         (``zero`` without friction) and a function that builds the normal-force operator (the
         bed term with c_F = 1), both from the bed data (ν_eff, x_q, uⁿ_b) of this assembly."""
-        nu = self.n_velocity
+        n_vel = self.n_velocity
         bud = r["udofs"][:, bed_cells]                              # (18, nb)
-        bpd = r["pdofs"][:, bed_cells] + nu
+        bpd = r["pdofs"][:, bed_cells] + n_vel
         bg = np.einsum("ie,icdq->ecdq", x_adv[bud], r["bdPhi"])     # (nb, 2, 2, 3)
         nu_b = effective_viscosity(viscosity_of,
                                    strain_rate_norm(bg[:, 0, 0], bg[:, 0, 1],
