@@ -59,8 +59,8 @@ def test_pool_at_rest_stays_at_rest_with_hydrostatic_pressure(surface):
     start = sim.markers.positions.copy()
     for _ in range(100):
         sim.advance(2e-3)
-    nu = sim.disc.n_velocity
-    assert np.max(np.abs(sim.x[:nu])) < 1e-10
+    n_vel = sim.disc.n_velocity
+    assert np.max(np.abs(sim.x[:n_vel])) < 1e-10
     assert np.max(np.abs(sim.markers.positions - start)) < 1e-10
     z_top = math.ceil(depth / grid.dz) * grid.dz if surface == "whole-cell" else z_s
     z = np.linspace(0.0, z_top, 11)
