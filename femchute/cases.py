@@ -352,7 +352,7 @@ class Output:
 
 
 @dataclass(frozen=True)
-class Discretisation:
+class DiscretisationSection:
     """Spatial discretisation and linear solver."""
     scheme: str = key("taylor-hood-q2q1", doc="element pair (see `femchute schemes`)",
                       choices=ELEMENT_PAIRS)
@@ -384,7 +384,7 @@ class Discretisation:
 SECTIONS: dict[str, type] = {
     "case": CaseSection, "geometry": Geometry, "material": Material, "basal": Basal,
     "inflow": Inflow, "initial": Initial, "mesh": Mesh, "time": Time, "output": Output,
-    "discretisation": Discretisation,
+    "discretisation": DiscretisationSection,
 }
 #: sections each kind must have; the others it may not have
 _KIND_SECTIONS = {"chute": {"inflow"}, "layer": {"initial"}, "release": {"initial"}}
@@ -403,7 +403,7 @@ class Case:
     output: Output
     inflow: Inflow | None = None
     initial: Initial | None = None
-    discretisation: Discretisation = field(default_factory=Discretisation)
+    discretisation: DiscretisationSection = field(default_factory=DiscretisationSection)
     source: str = ""
 
     @property

@@ -12,8 +12,10 @@ A strategy answers, for the simulation (docs/theory-surface.md):
 * ``column_depth()``, ``mass_balance()``, ``flux_in``, ``flux_out``: diagnostics;
 * ``state()`` / ``load_state(state)``: what a checkpoint needs to continue exactly.
 
-Two strategies: :class:`MarkerSurface` (the paper's MAC markers with a silo inflow, kind
-"chute") and :class:`FixedLayer` (an x-periodic layer of fixed depth, kind "layer").
+Three strategies, one per case kind: :class:`SiloFedChute` (the paper's MAC markers with a silo
+inflow, kind "chute"), :class:`ReleasedMaterial` (markers released from a layer or a column,
+no inflow, kind "release") and :class:`FixedLayer` (an x-periodic layer of fixed depth, kind
+"layer").  The first two share the marker tracking of :class:`MarkerTrackedSurface`.
 """
 from __future__ import annotations
 
@@ -26,8 +28,8 @@ import numpy as np
 from .cutcell import FluidRegion, fluid_region
 from .markers import Injector, MarkerSet, OverlayGrid, inflow_profile
 
-__all__ = ["FreeSurface", "MarkerTracked", "MarkerSurface", "ReleasedMaterial", "FixedLayer",
-           "make_surface", "seed_region"]
+__all__ = ["FreeSurface", "MarkerTrackedSurface", "SiloFedChute", "ReleasedMaterial",
+           "FixedLayer", "make_surface", "seed_region"]
 
 
 class FreeSurface(ABC):
@@ -130,7 +132,7 @@ class FixedLayer(FreeSurface):
                 "initial": v, "error": 0.0, "relative_error": 0.0}
 
 
-class MarkerTracked(FreeSurface):
+class MarkerTrackedSurface(FreeSurface):
     """Material carried by marker particles (docs/theory-surface.md): the fluid region, the
     velocity extension, the motion of the markers and their mass balance.  With
     ``cut_cells`` the region is the :class:`~femchute.cutcell.FluidRegion` below the height
@@ -246,7 +248,7 @@ class MarkerTracked(FreeSurface):
         self._flux_out = state["flux_out"]
 
 
-class MarkerSurface(MarkerTracked):
+class SiloFedChute(MarkerTrackedSurface):
     """The paper's chute: markers with a silo inflow (docs/theory-surface.md).
 
     The inlet x = 0 imposes u = (u_in(z), 0) for z ≤ h_in and u = 0 on the gate wall above;
@@ -370,7 +372,7 @@ def seed_region(grid: OverlayGrid, k: int, depth: float, width: float | None) ->
     return MarkerSet(np.column_stack([X.ravel(), Z.ravel()]), sx * sz, spacing=(sx, sz))
 
 
-class ReleasedMaterial(MarkerTracked):
+class ReleasedMaterial(MarkerTrackedSurface):
     """Material released at t = 0 from a layer or a column (kind "release"), no inflow.
 
     ``sides``: "walls" (free-slip walls at x = 0 and x = L: u = 0 there), "periodic"
@@ -480,6 +482,6 @@ def make_surface(case, grid: OverlayGrid) -> FreeSurface:
                                    case.geometry.sides or "walls", cut, floor,
                                    density=case.material.density)
     else:
-        surface = MarkerSurface(grid, case.mesh.markers_per_cell, case.inflow, cut, floor)
+        surface = SiloFedChute(grid, case.mesh.markers_per_cell, case.inflow, cut, floor)
     surface.overhang_marker_fraction = case.discretisation.overhang == "marker-fraction"
     return surface
