@@ -35,16 +35,14 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .rundir import CHECKPOINT_FILE, LEGACY_CHECKPOINT_FILES, RunDirectoryError, atomic_write
+from .rundir import CHECKPOINT_FILE, RunDirectoryError, atomic_write
 
-__all__ = ["FORMAT", "CHECKPOINT_NAME", "LEGACY_NAMES", "CheckpointError", "write_checkpoint",
+__all__ = ["FORMAT", "CHECKPOINT_NAME", "CheckpointError", "write_checkpoint",
            "read_checkpoint", "verify", "case_text", "encode_tree", "decode_tree"]
 
 #: version of the checkpoint layout; a checkpoint of another format is refused
 FORMAT = 4
 CHECKPOINT_NAME = CHECKPOINT_FILE
-#: checkpoints of older femchute versions (pickles): never loaded, named in the refusal
-LEGACY_NAMES = LEGACY_CHECKPOINT_FILES
 #: case keys a resume may change (a key equal to one or starting with one ending in '.')
 RESUMABLE_KEYS = ("time.end", "output.")
 _META = "meta.json"

@@ -52,8 +52,6 @@ FIELDS_XDMF = "fields.xdmf"
 FIELDS_H5 = "fields.h5"
 #: the state a run continues from (:mod:`femchute.checkpoint`)
 CHECKPOINT_FILE = "checkpoint.npz"
-#: checkpoints of older femchute versions (pickles): never loaded, named in the refusal
-LEGACY_CHECKPOINT_FILES = ("checkpoint.pkl",)
 #: the run's log
 RUN_LOG_FILE = "run.log"
 #: the directory's lock (:mod:`femchute.rundir_lock`)
@@ -147,9 +145,9 @@ def check_regular(path: str | Path) -> None:
 #: the files a run writes into its directory (``--force`` removes these and nothing else,
 #: with the temporary files ``.NAME.*.tmp`` of an interrupted write)
 RUN_FILES = (CASE_FILE, SUMMARY_FILE, PROFILES_FILE, STATIONS_FILE, TIMESERIES_FILE,
-             FIELDS_XDMF, FIELDS_H5, CHECKPOINT_FILE, *LEGACY_CHECKPOINT_FILES, RUN_LOG_FILE)
+             FIELDS_XDMF, FIELDS_H5, CHECKPOINT_FILE, RUN_LOG_FILE)
 #: files whose presence means the directory holds a run (refused without ``--force``)
-RUN_MARKERS = (SUMMARY_FILE, CHECKPOINT_FILE, *LEGACY_CHECKPOINT_FILES)
+RUN_MARKERS = (SUMMARY_FILE, CHECKPOINT_FILE)
 
 
 def make_output_directory(path: str | Path) -> Path:

@@ -425,10 +425,6 @@ class Simulation:
             timings_s=dict(self.timings), mass_balance=self.mass_balance(), **extra)
 
     # ------------------------------------------------------------- checkpoint state
-    #: state keys added after checkpoint format 3 was fixed: an older checkpoint without them
-    #: is resumed with their defaults (load_state)
-    STATE_KEYS_ADDED = ("courant_retries", "active_set_cycles", "stopped_by")
-
     def state(self) -> dict:
         """Everything the time loop needs to continue exactly (a checkpoint): the
         simulation's own counters and each component's :meth:`state`."""
@@ -448,8 +444,8 @@ class Simulation:
             raise SimulationError(f"checkpoint has {len(st['x'])} unknowns, the case "
                                   f"{self.disc.n_dofs}: not the same mesh")
         self.t, self.steps, self.solves = st["t"], st["steps"], st["solves"]
-        self.courant_retries = int(st.get("courant_retries", 0))   # (older checkpoints: 0)
-        self.active_set_cycles = int(st.get("active_set_cycles", 0))
+        self.courant_retries = int(st["courant_retries"])
+        self.active_set_cycles = int(st["active_set_cycles"])
         self.dt_last, self.dt_range = st["dt_last"], list(st["dt_range"])
         self.x = st["x"].copy()
         self.active_cells = st["active_cells"].copy()
@@ -463,7 +459,7 @@ class Simulation:
         self.disc.load_cache_state(st["assembly_cache"])
         # a run stopped by time.stop_kinetic_energy stays stopped where it stopped (its
         # checkpoint there is written after the stop; a resume of it must not run on)
-        stopped = st.get("stopped_by")
+        stopped = st["stopped_by"]
         if stopped not in (None, "kinetic_energy"):
             raise SimulationError(f"checkpoint: stopped_by = {stopped!r} is not a stop")
         self.stopped_by = stopped

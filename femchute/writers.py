@@ -29,7 +29,7 @@ import numpy as np
 
 from . import __version__
 from .cases import CaseError, case_to_toml
-from .checkpoint import (CHECKPOINT_NAME, FORMAT, LEGACY_NAMES, CheckpointError,
+from .checkpoint import (CHECKPOINT_NAME, FORMAT, CheckpointError,
                          read_checkpoint, verify, write_checkpoint)
 from .loop import SimulationError
 from .rundir import (CASE_FILE, PROFILE_COLUMNS, PROFILES_FILE, RUN_LOG_FILE, STATION_COLUMNS,
@@ -201,11 +201,6 @@ class RunWriter:
             self._check_identity(path, meta)
             remove_run_files(self.dir, temporary_only=True)
             return keep
-        legacy = [self.dir / n for n in LEGACY_NAMES if (self.dir / n).is_file()]
-        if legacy:
-            raise CheckpointError(f"{legacy[0]} is a pickle checkpoint of an older femchute and "
-                                  "is not loaded (a pickle can run code); start the run again "
-                                  "with --force")
         if not _no_checkpoint_restart(self.dir):
             raise CheckpointError(f"{self.dir} has no {CHECKPOINT_NAME} to resume from")
         log.info("%s: no checkpoint (the run stopped during its start); starting at t = 0",
@@ -303,13 +298,10 @@ class RunWriter:
             if not isinstance(state, dict) or set(state) != {"sim", "tables"}:
                 raise ValueError("not the state of a run")
             fresh = self.model.state()
-            # keys a newer model added may be missing from an older checkpoint
-            newer = set(getattr(self.model, "STATE_KEYS_ADDED", ()))
-            if not isinstance(state["sim"], dict) or not (
-                    set(fresh) - newer <= set(state["sim"]) <= set(fresh)):
+            if not isinstance(state["sim"], dict) or set(state["sim"]) != set(fresh):
                 raise ValueError(f"state keys {sorted(state['sim'])[:8]} are not the "
                                  "model's")
-            _conforms(fresh, state["sim"], newer)
+            _conforms(fresh, state["sim"])
             _check_position(meta, state, self.model.case)
             if self.loop is not None:
                 self.loop.check_schedule_states(loop, float(meta["t"]))
@@ -421,13 +413,13 @@ class RunWriter:
 MAX_STATE_DEPTH = 32
 
 
-def _conforms(fresh, loaded, newer=(), path: str = "sim", depth: int = 0) -> None:
+def _conforms(fresh, loaded, path: str = "sim", depth: int = 0) -> None:
     """A ValueError naming the path where a checkpoint's state ``loaded`` is not of the
-    kind of the model's own ``fresh`` state: dicts with the same keys (``newer`` may be
-    missing at the top), lists/tuples, arrays of the same dtype, rank and trailing shape
-    (their length may differ: the markers' count changes; the model's ``load_state`` checks
-    the unknowns' count), numbers of the same type (an int where a float is expected is
-    accepted), strings; anything where the fresh state has None or an empty dict."""
+    kind of the model's own ``fresh`` state: dicts with the same keys, lists/tuples, arrays
+    of the same dtype, rank and trailing shape (their length may differ: the markers' count
+    changes; the model's ``load_state`` checks the unknowns' count), numbers of the same type
+    (an int where a float is expected is accepted), strings; anything where the fresh state
+    has None or an empty dict."""
     if depth > MAX_STATE_DEPTH:
         raise ValueError(f"state nested deeper than {MAX_STATE_DEPTH} at {path}")
     if fresh is None:
@@ -437,23 +429,23 @@ def _conforms(fresh, loaded, newer=(), path: str = "sim", depth: int = 0) -> Non
             raise ValueError(f"{path} is a {type(loaded).__name__}, not a dict")
         if not fresh:
             return                      # filled as the run goes (e.g. the assembly cache)
-        missing = set(fresh) - set(loaded) - set(newer)
+        missing = set(fresh) - set(loaded)
         extra = set(loaded) - set(fresh)
         if missing or extra:
             raise ValueError(f"{path}: keys {sorted(missing)} missing, {sorted(extra)} "
                              "not the model's")
         for k, v in loaded.items():
-            _conforms(fresh[k], v, (), f"{path}/{k}", depth + 1)
+            _conforms(fresh[k], v, f"{path}/{k}", depth + 1)
         return
     if isinstance(fresh, (list, tuple)):
         if not isinstance(loaded, (list, tuple)):
             raise ValueError(f"{path} is a {type(loaded).__name__}, not a list")
         if len(fresh) == len(loaded):
             for i, (a, b) in enumerate(zip(fresh, loaded)):
-                _conforms(a, b, (), f"{path}/{i}", depth + 1)
+                _conforms(a, b, f"{path}/{i}", depth + 1)
         elif fresh:
             for i, b in enumerate(loaded):
-                _conforms(fresh[0], b, (), f"{path}/{i}", depth + 1)
+                _conforms(fresh[0], b, f"{path}/{i}", depth + 1)
         return
     if isinstance(fresh, (np.ndarray, np.generic)):
         a = np.asarray(fresh)

@@ -275,7 +275,7 @@ def test_a_crafted_pickle_checkpoint_is_never_loaded(tmp_path, capsys):
     (out / "checkpoint.pkl").write_bytes(pickle.dumps({"format": 2, "x": _Payload(marker)}))
     capsys.readouterr()
     assert main(["run", "--resume", str(out), "--set", "time.end=0.1"]) == 2
-    assert "pickle" in one_line(capsys.readouterr().err)
+    assert "no checkpoint.npz to resume from" in one_line(capsys.readouterr().err)
     assert not marker.exists()
 
 
