@@ -220,6 +220,7 @@ class _SignalSeen:
     SIGINT, and remembers the signal (a library that turns the KeyboardInterrupt of an
     interrupted import into another error still gives exit code 130, SIGTERM 143)."""
 
+    #: the mark of femchute's own handlers: a time loop may replace it (femchute.loop._ours)
     femchute_handler = True
 
     def __init__(self):

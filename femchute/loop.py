@@ -350,10 +350,10 @@ class InterruptFlag:
 
 def _ours(handler) -> bool:
     """A SIGTERM handler a time loop may replace: the default, or femchute's own (the
-    command line's, which raises KeyboardInterrupt, or a sweep worker's; they carry
-    ``femchute_handler = True``)."""
-    return (handler in (signal.SIG_DFL, None) or type(handler).__name__ == "_SignalSeen"
-            or getattr(handler, "femchute_handler", False) is True)
+    command line's, which raises KeyboardInterrupt, or a sweep worker's), which carry the
+    mark ``femchute_handler = True``.  The handler installed may be any callable of anyone's,
+    so the mark is looked up with a default."""
+    return handler in (signal.SIG_DFL, None) or getattr(handler, "femchute_handler", False) is True
 
 
 @contextlib.contextmanager

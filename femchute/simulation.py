@@ -323,7 +323,7 @@ class Simulation:
     @property
     def markers(self):
         """The marker set of a marker-tracked surface (None for fixed layers)."""
-        return getattr(self.surface, "markers", None)
+        return self.surface.markers
 
     def column_depth(self) -> np.ndarray:
         """Flow depth at the grid-column centres (m), from the free-surface strategy."""

@@ -37,6 +37,8 @@ class FreeSurface(ABC):
 
     #: whether material moves through the grid (markers): the Courant guard applies
     moves_material: bool = False
+    #: the :class:`~femchute.markers.MarkerSet` carrying the material (None: no markers)
+    markers: MarkerSet | None = None
 
     def __init__(self, grid: OverlayGrid):
         self.grid = grid

@@ -11,7 +11,10 @@ seconds), ``stable_dt()``, ``advance(dt)`` and:
 * ``output_mesh()`` -> (vertices, quads); ``fields()`` -> (point data, cell data);
 * ``summary(status, message, wall)`` -> summary.json; ``describe()`` -> log header lines;
 * ``state()`` / ``load_state(state)`` / ``release_caches()`` for checkpoints (plain data:
-  :mod:`femchute.checkpoint`).
+  :mod:`femchute.checkpoint`);
+* ``extra_series_columns``: the timeseries.csv columns after those of docs/outputs.md (a
+  tuple, may be empty);
+* ``notes``: a deque of warnings since they were last read, emptied into run.log.
 
 A run holds the directory's lock (:class:`femchute.rundir_lock.RunLock`) from before it
 looks at the directory until its last file is written.
@@ -157,8 +160,7 @@ class RunWriter:
         self.wall0 = time.perf_counter()
         self.profiles = Table(PROFILE_COLUMNS)
         self.stations = Table(STATION_COLUMNS)
-        self.series = Table(TIMESERIES_COLUMNS + tuple(getattr(model, "extra_series_columns",
-                                                               ())))
+        self.series = Table(TIMESERIES_COLUMNS + tuple(model.extra_series_columns))
         self.lock = RunLock(self.dir if resume else make_output_directory(self.dir)).acquire()
         try:
             keep = self._open(force, resume)
@@ -231,7 +233,7 @@ class RunWriter:
     def _log_notes(self) -> None:
         """The model's warnings since the last call (e.g. a step repeated for the Courant
         bound) as ``warning`` lines in run.log; they are on stderr already."""
-        notes = getattr(self.model, "notes", None)
+        notes = self.model.notes
         while notes:
             self.run_log.info(f"warning {notes.popleft()}")
 

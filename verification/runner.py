@@ -8,6 +8,7 @@ The scheme is that of docs/theory-fd.md.
 """
 from __future__ import annotations
 
+import collections
 import time
 from pathlib import Path
 
@@ -52,6 +53,9 @@ class FDModel:
     Volumes are m² per unit width.  The timeseries has one row per output time (not per step
     as the FEM's): ``flux_out`` is the mean outflow flux since the previous row."""
 
+    #: no timeseries.csv columns beyond those of docs/outputs.md
+    extra_series_columns: tuple[str, ...] = ()
+
     def __init__(self, case, initial_profile=None):
         self.case = case
         self.s = FDSolver(case, initial_profile=initial_profile)
@@ -60,6 +64,8 @@ class FDModel:
         self.volume = self.mass_error = 0.0          # of the last row
         self.timings = {"step": 0.0, "diagnostics": 0.0, "output": 0.0}
         self._profiles = None
+        #: warnings for run.log (the FD reference has none; the writers read the FEM's)
+        self.notes: collections.deque = collections.deque()
 
     @property
     def t(self) -> float:
