@@ -94,7 +94,7 @@ def _run(name, scheme, *overrides):
 @pytest.mark.parametrize("scheme", schemes())
 def test_every_pair_holds_the_still_pool_at_rest_with_its_true_bed_pressure(scheme):
     """depth/Δz = 4.37: after 100 steps |u| < 1e-8 m/s and p_bed = g depth to round-off
-    (issue bound 0.5 %; whole cells are 14 % off)."""
+    (the acceptance bound is 0.5 %; whole cells are 14 % off)."""
     sim = _run("still-pool", scheme)
     assert sim.steps >= 100
     assert np.max(np.abs(sim.x[:sim.disc.n_velocity])) < 1e-8
@@ -106,7 +106,7 @@ def test_every_pair_holds_the_still_pool_at_rest_with_its_true_bed_pressure(sche
 @pytest.mark.parametrize("scheme", schemes())
 def test_every_pair_gives_the_nusselt_film_its_true_surface_velocity(scheme):
     """u_surf = g sin ζ h²/(2ν) with about four cells through the depth: within 1 % (the
-    issue's bound; the staircase gives +31 %), in fact within the e^-32 transient left."""
+    acceptance bound; the staircase gives +31 %), in fact within the e^-32 transient left."""
     sim = _run("nusselt-film", scheme)
     h = 0.00874
     exact = G * math.sin(math.radians(10.0)) * h**2 / (2 * 0.01)

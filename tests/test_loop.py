@@ -125,7 +125,7 @@ def test_a_step_that_would_stop_a_sliver_short_of_an_output_time_lands_on_it():
     assert m.dts == [0.1, 0.1] and seen == [0.1, 0.2]
 
 
-def test_the_release_of_the_issue_takes_no_sliver_step(tmp_path):
+def test_a_release_ending_just_past_its_fourth_output_takes_no_sliver_step(tmp_path):
     """A release with time.end four output intervals and 3.1e-11 s: the last step is an
     ordinary one, its bed pressure that of the steps before, and the final output is at the
     fourth output time."""

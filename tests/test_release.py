@@ -7,9 +7,10 @@ fluid part.  Each exact solution below is a polynomial the Q2–Q1 space holds (
 linear pressure; a quadratic film profile; a plug sliding with a linear pressure), the
 cut-cell rule integrates these integrands exactly for a flat surface, and the ghost penalty
 vanishes on them, so the discrete solution is the exact one up to round-off and the
-transient that is left at the end time.  Tolerances are those of the issue (0.5 %, 1 %) and
-are met with orders of magnitude to spare; the whole-cell staircase, run alongside, misses
-them by the O(Δz/depth) the cut cells remove.
+transient that is left at the end time.  The tolerances are the cut cells' acceptance bounds
+(0.5 % on the bed pressure, 1 % on the surface velocity) and are met with orders of
+magnitude to spare; the whole-cell staircase, run alongside, misses them by the O(Δz/depth)
+the cut cells remove.
 """
 import math
 from pathlib import Path
@@ -80,7 +81,7 @@ def test_nusselt_film_reaches_the_surface_velocity_of_its_true_depth(nz):
 
 def test_nusselt_film_on_whole_cells_is_too_fast_by_the_staircase():
     """Whole cells: the film is 5 cells = 0.01 m deep, u_surf (0.01/0.00874)² = 1.31 times
-    the exact value (the +31 % of the issue)."""
+    the exact value (+31 %: the staircase error the cut cells remove)."""
     sim = _run("nusselt-film", "discretisation.surface='whole-cell'")
     exact = G * math.sin(math.radians(10.0)) * 0.00874**2 / (2 * 0.01)
     ratio = np.max(sim.disc.velocity_at(sim.x, np.array([[0.02, 0.01]]))[:, 0]) / exact

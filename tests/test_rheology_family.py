@@ -10,9 +10,9 @@ the law the code solves (floor ν, exponent m), s from inverting τ(s, p) pointw
 (:meth:`femchute.rheology.Rheology.shear_rate`).  Their difference is the regularisation's
 effect, bounded below by a formula; the finite-element error is measured against the second.
 
-Bagnold (the issue's numbers): μs = 0.38, Δμ = 0.26, I0 = 0.3, d = 0.04 m, h = g = 1,
-ζ = 0.43 rad; μ(I_ζ) = tan ζ gives I_ζ = 0.1300 and u_surf = (2/3)(I_ζ/d) sqrt(g cos ζ) h^{3/2}
-= 2.066 m/s.  Floor ν = 1e-5 m²/s, m = 100 s.
+Bagnold (the numbers of cases/verification/bagnold-layer.toml): μs = 0.38, Δμ = 0.26,
+I0 = 0.3, d = 0.04 m, h = g = 1, ζ = 0.43 rad; μ(I_ζ) = tan ζ gives I_ζ = 0.1300 and
+u_surf = (2/3)(I_ζ/d) sqrt(g cos ζ) h^{3/2} = 2.066 m/s.  Floor ν = 1e-5 m²/s, m = 100 s.
 """
 import math
 from pathlib import Path
@@ -204,7 +204,7 @@ def bagnold_runs():
 
 
 def test_bagnold_analytic_numbers_and_regularisation_effect():
-    """I_ζ = 0.1300, u_surf = 2.066 (the issue's numbers).  The regularised reference differs
+    """I_ζ = 0.1300, u_surf = 2.066 (the layer's numbers above).  The regularised reference differs
     from the analytic one by the floor's first-order effect −ν I_ζ² h/(d² μ_I) = −9.33e-4
     relative (the m part, ≤ 4 μ_ζ/(μ_I a² m³) with a = (I_ζ/d) sqrt(g cos ζ), is 1.7e-6):
     the measured −9.30e-4 agrees within 1 % of itself (second-order terms)."""

@@ -1,4 +1,4 @@
-"""Fig. 10 ablation: where the offset of the channel-mean depth 𝓗/H comes from (issue 24, item 4).
+"""Fig. 10 ablation: where the offset of the channel-mean depth 𝓗/H comes from.
 
     python cases/studies/fig10_ablation.py run    [--out runs/fig10] [--only SET ...]
                                                   [--fd-mesh 32x8] [--fine-mesh 150x37]
