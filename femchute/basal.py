@@ -1,41 +1,10 @@
-"""Bed laws at z = 0 (paper Sec. 2.2; docs/theory-model.md "Bed laws", docs/theory-bed.md).
+"""Bed laws at z = 0 (paper Sec. 2.2): ``no-slip``, ``free-slip``, ``coulomb`` and ``voellmy``.
 
-* ``no-slip``: u = w = 0.
-* ``free-slip``: w = 0, zero tangential traction (natural).
-* ``coulomb``: w = 0 and the tangential traction of the bed on the material is −c_F N with
-  N = p + 2 ν_eff ∂x u (eq. 15), entered as the Robin-type term ∫_bed c_F N v_x ds.
-  Two models (``basal.coulomb_model``):
-
-  - ``paper``: exactly eq. (12), c_F = sign(u_b) tan δ with u_b from the previous step and
-    c_F = 0 where u_b = 0 (so a material at rest starts in free slip, and a tensile N makes
-    friction pull).
-  - ``stick`` (the default): a true stick state and no friction under tension.  Each bed
-    velocity node is either stuck (u_b = 0 imposed) or slipping in a direction s = ±1 with
-    c_F = s tan δ when its normal force N_i = ∫ N φ_i ds is compressive and c_F = 0 when it
-    is tensile (N⁺ = max(N, 0)).  After each solve a primal–dual active-set sweep switches
-    a stuck node to slip when its consistent reaction T_i = ∫ t_x φ_i ds exceeds
-    tan δ N_i⁺ (slipping against T_i), and a slipping node to stick when its velocity turns
-    against s.  Sweeps repeat until no state changes (at most ``active_set_iterations``);
-    a state solved before in the same step (the sweeps cycle) ends them with the cycle's
-    safe state (no friction where any of its states is tensile, stuck where the stick state
-    differs).
-    Where the material slides with N > 0 both models coincide.  The stick model is the
-    default because it is the Coulomb law as a physical bound (|T| ≤ tan δ N, equality while
-    sliding, friction never drives the flow); the paper's cases set ``coulomb_model =
-    "paper"`` to reproduce the paper.
-
-* ``voellmy``: w = 0 and the Voellmy bed shear stress tan δ N⁺ + g u_b²/ξ (ξ the
-  turbulence coefficient, m/s²) against the slip, with the stick state and the active set
-  of the stick Coulomb model.  The velocity-squared drag enters as the Robin term
-  ∫_bed k_D u_x v_x ds with k_D = g |u_b*|/ξ from a lagged bed speed |u_b*| (docs/theory-bed.md,
-  "Voellmy drag").
-
-Bed laws are registered by their ``basal.law`` name like the element pairs and the time
-steppers: a new law is one :class:`BedLaw` subclass with a ``law`` name and, if its
-constructor needs more than the discretisation, a ``from_case(disc, basal, gravity)``
-classmethod, decorated with :func:`register_bed_law`; the case loader accepts exactly the
-registered names.  Each law owns its checkpoint state (:meth:`BedLaw.state`,
-:meth:`BedLaw.load_state`).
+See docs/theory-model.md, "Bed laws", and docs/theory-bed.md: the two Coulomb models
+(``basal.coulomb_model``: ``paper``, eq. (12) exactly, and ``stick``, the default, with its
+stick state, N⁺ and active-set sweeps) and the Voellmy drag.  Bed laws are registered by
+their ``basal.law`` name (:func:`register_bed_law`; a new law: docs/extending.md) and each
+owns its checkpoint state (:meth:`BedLaw.state`, :meth:`BedLaw.load_state`).
 """
 from __future__ import annotations
 
@@ -176,7 +145,7 @@ class Coulomb(FreeSlip):
 class CoulombStick(Coulomb):
     """Stick state (u_b = 0 while |T| ≤ tan δ N⁺), no friction under tension; an active set.
 
-    See the module docstring and docs/theory-bed.md.
+    See docs/theory-bed.md.
     ``node_state`` holds, per bed velocity node (``bed_u``), 0 for stuck and ±1 for the slip
     direction; ``tensile`` marks the nodes with N_i <= 0 (no friction).  A step starts from
     ``sign(uⁿ_b)`` and the last step's tensile flags carried with the bed velocity

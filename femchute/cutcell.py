@@ -1,25 +1,11 @@
 """The fluid region below a reconstructed surface, and quadrature on its cut cells.
 
-The free surface is the height function z = η(x): piecewise linear through the column-centre
-depths h_i (the markers' mass-consistent kernel depth), flat from the first and last centre to
-x = 0 and x = L, so that ∫ η dx = Σ h_i Δx, the marker volume, exactly (docs/theory-surface.md,
-"Cut cells").  A cell of the grid is *full* when η lies above its top everywhere, *empty* when
-η lies below its bottom, and *cut* otherwise; a cut cell is integrated over its fluid part
-{z < η(x)} only, with a sub-cell rule:
-
-each half of the cell, [x_i, x_c] and [x_c, x_{i+1}] (η is linear there), is split where η
-crosses the cell's bottom or top, so that on each piece the fluid height in the cell,
-T(s) = clip(η, z_j, z_{j+1}) − z_j, is linear; on a piece, Gauss–Legendre points s_k in x and
-t = T(s_k) θ_l in z (θ_l Gauss on [0, 1]) with weights w_k w_l T(s_k) integrate polynomials
-of degree 2 n_s − 2 in x and 2 n_t − 1 in z exactly (n_s = 4, n_t = 3: the Q2 × Q2 mass
-integrand is degree 4 in each local coordinate before the map, 9 in x after it, so flat and
-sloped surfaces of a layer are integrated to round-off or to O(slope²) respectively).
-
-Small cut fractions: a cut cell whose fluid fraction is below ``min_fraction`` is left out
-(treated as empty).  The dofs of a tiny fluid part have rows of size O(φ) (velocity) and
-O(φ²) (pressure), so the step matrix's condition grows like φ⁻³; leaving out φ < φ_min moves
-the traction-free surface down by at most φ_min Δz (the markers keep the mass).  The floor was
-chosen by measurement (docs/theory-surface.md).
+The surface is the height function z = η(x) through the column depths of the markers; a cell
+is full, empty or cut, and a cut cell is integrated over its fluid part {z < η(x)} with a
+sub-cell Gauss rule (per piece on which the fluid height in the cell is linear: 4 points in x,
+3 through the fluid height), exact for the integrands of a flat surface.  Cut cells whose fluid
+fraction is below ``min_fraction`` are left out.  See docs/theory-surface.md, "Cut cells", for
+the construction, its exactness and the choice of the floor.
 """
 from __future__ import annotations
 

@@ -1,18 +1,9 @@
 """Grid lines of a tensor-product graded mesh (docs/theory-fem.md, "Graded meshes").
 
-One axis [0, extent] is split at the breakpoints b_1 < ... < b_{S-1} into S segments; segment s
-[a, b] holds n_s cells whose edges sample the geometric map
-
-    x(ξ) = a + (b − a) (r^ξ − 1)/(r − 1)   (x(ξ) = a + (b − a) ξ for r = 1),   ξ = k/n_s,
-
-so the local cell size grows by the factor r (the segment's ratio) from a to b: cell k is
-r^(1/n_s) times cell k − 1, and the last cell r^((n_s − 1)/n_s) times the first.  The map does
-not depend on n_s, so multiplying every n_s by an integer refines the same mesh family (every
-old edge is an edge of the refined mesh): :func:`refine_cells` and ``femchute converge``
-keep a grading while refining.
-
-No grading keys (one segment, ratio 1) is the uniform grid, and :func:`grid_lines` returns
-``None`` for it: the uniform code paths (cell size by a division) stay as they are.
+An axis is split at its breakpoints into segments whose cell edges sample a geometric map that
+does not depend on the cell count, so scaling every count by an integer refines the same mesh
+(:func:`refine_cells`, ``femchute converge``).  No grading keys is the uniform grid, for which
+:func:`grid_lines` returns ``None`` (the uniform code paths stay as they are).
 """
 from __future__ import annotations
 

@@ -1,26 +1,14 @@
 """Rheologies: the effective viscosity ν_eff(|D|, p) of docs/theory-model.md, as a registry.
 
-All stresses and pressures are kinematic (divided by the density, m²/s²), viscosities in
-m²/s, strain rates in 1/s.  The strain-rate norm is
-
-    |D| = sqrt(2 tr D²) = sqrt(2 D:D) = γ̇,
-
-so in simple shear u(z), |D| = |du/dz| and the shear stress is ν_eff |du/dz|.
-
-``material.rheology`` names a class registered with :func:`register_rheology`, built by
-:func:`make_rheology`; the instance is the ``viscosity_of`` callable of the assembly:
-
-* ``bingham`` (the default): eq. (4), ν_eff = ν + τ0/|D| (1 − exp(−m |D|)); it ignores the
-  pressure and is called as ``viscosity_of(|D|)`` (the arithmetic of eq. (4) exactly);
-* ``mu-i``: eq. (4a), ν_eff = ν + μ(I) p⁺ (1 − exp(−m |D|))/|D| with
-  μ(I) = μs + Δμ/(I0/I + 1), I = d |D|/sqrt(p⁺) and p⁺ = max(p, 0);
-* ``pressure-yield``: eq. (4b), eq. (4) with τ0 replaced by p⁺ sin φ.
-
-The last two have ``needs_pressure = True`` and are called as ``viscosity_of(|D|, p)``;
-:func:`viscosity_at` is the one place that decides which call a callable gets, so a plain
-function of |D| (tests, user code) keeps working everywhere.  ``p`` is the kinematic
-pressure of the same iterate as |D| (lagged or Picard-iterated, docs/theory-model.md,
-"Pressure-dependent rheologies").
+Stresses and pressures are kinematic (m²/s²), viscosities m²/s, strain rates 1/s, with
+|D| = sqrt(2 tr D²) (|du/dz| in simple shear).  ``material.rheology`` names a class registered
+with :func:`register_rheology`, built by :func:`make_rheology`; the instance is the
+``viscosity_of`` callable of the assembly: ``bingham`` (the default, eq. (4)) is called as
+``viscosity_of(|D|)``, ``mu-i`` (eq. (4a)) and ``pressure-yield`` (eq. (4b)) have
+``needs_pressure = True`` and are called as ``viscosity_of(|D|, p)``.  :func:`viscosity_at` is
+the one place that decides which call a callable gets, so a plain function of |D| (tests,
+user code) keeps working everywhere.  See docs/theory-model.md, "Regularised Bingham
+viscosity" and "Pressure-dependent rheologies", for the laws and the pressure they see.
 """
 from __future__ import annotations
 

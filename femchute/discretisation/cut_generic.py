@@ -10,11 +10,9 @@ A step on a :class:`~femchute.cutcell.FluidRegion` with cut cells is assembled a
   triangles of a P2–P1 cell);
 * the wet part {η > 0} of the cut cells' bed edges (bed pressure, normal viscous stress,
   friction and drag as on whole cells);
-* the CutFEM ghost penalty on the faces of the cut cells' mesh elements:
-  γ Σ_F Σ_k (ν_F h^{2k−1} + h^{2k+1}/Δt) ∫_F [∂ⁿᵏu]·[∂ⁿᵏv] ds for k = 1, 2 (h the element's
-  height over the face, Δx Δz/|F| on the structured grid, the mean of the two cells' heights
-  on a graded one), which vanishes on fields that are one polynomial across the face
-  (docs/theory-surface.md, "Cut cells").
+* the CutFEM ghost penalty, velocity and pressure, on the faces of the cut cells' mesh
+  elements (docs/theory-surface.md, "Cut cells"; h the element's height over the face,
+  Δx Δz/|F| on the structured grid, the mean of the two cells' heights on a graded one).
 
 The second normal derivative is the difference of first normal derivatives at the face and at
 a point ½ h inside the element along the normal: exact for the shipped elements, whose first
@@ -187,8 +185,10 @@ def _element_areas(disc, elems):
 
 
 def ghost_penalty_matrix(disc, cut_elems, active_elems, nu_of, inv_dt, n):
-    """The ghost-penalty matrix (module docstring) on the faces of ``cut_elems``; ``nu_of``
-    (n_elements,) the mean ν_eff of the cut elements' fluid parts, NaN elsewhere."""
+    """The ghost-penalty matrix (docs/theory-surface.md, "Cut cells"): velocity block
+    γ Σ_F Σ_k (ν_F h^{2k−1} + h^{2k+1}/Δt) ∫_F [∂ⁿᵏu]·[∂ⁿᵏv] ds, k = 1, 2, and the pressure
+    block, on the faces of ``cut_elems``; ``nu_of`` (n_elements,) the mean ν_eff of the cut
+    elements' fluid parts, NaN elsewhere."""
     faces, A, B = _faces(disc, cut_elems, active_elems)
     if len(faces) == 0:
         return sp.csr_matrix((n, n))
