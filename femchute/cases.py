@@ -650,8 +650,8 @@ def _check_grading(case: Case) -> None:
         return
     from .discretisation import get_scheme, schemes
     scheme = case.discretisation.scheme
-    if not getattr(get_scheme(scheme), "supports_graded", False):
-        able = [n for n, c in schemes().items() if getattr(c, "supports_graded", False)]
+    if not get_scheme(scheme).supports_graded:
+        able = [n for n, c in schemes().items() if c.supports_graded]
         raise CaseError(f"discretisation.scheme = {scheme!r} does not support a graded mesh "
                         "(mesh.x_breaks, x_ratios, z_breaks, z_ratios): use a uniform mesh"
                         + (" or " + ", ".join(repr(n) for n in able) if able else ""))

@@ -70,7 +70,7 @@ def _velocity_scale(case) -> float:
     if case.kind == "chute":
         return abs(case.inflow.mean_velocity)
     g, initial = case.geometry, case.initial
-    depth = getattr(initial, "depth", None) or g.height
+    depth = initial.depth or g.height
     return max(abs(initial.velocity or 0.0), math.sqrt(g.gravity * depth))
 
 
@@ -106,10 +106,10 @@ def estimate(case) -> Estimate:
                 outputs - 1)
     vertices, cells = (m.nx + 1) * (m.nz + 1), m.nx * m.nz
     fields = case.output.fields * outputs * 8.0 * (7 * vertices + 2 * cells)
-    solves = min(steps * max(1, int(getattr(t, "picard_iterations", 1) or 1)), COUNT_CAP)
+    solves = min(steps * max(1, int(t.picard_iterations or 1)), COUNT_CAP)
     out = case.output
     station_rows = min(outputs * len(out.stations or (0, 0, 0)) *
-                       int(getattr(out, "points_per_depth", 21)), COUNT_CAP)
+                       int(out.points_per_depth), COUNT_CAP)
     return Estimate(cells=cells, unknowns=unknowns, dt=dt, steps=steps, outputs=outputs,
                     memory_bytes=100e6 + 16e3 * unknowns, fields_bytes=fields,
                     solves=solves, station_rows=station_rows)
