@@ -161,6 +161,9 @@ class RunWriter:
         self.profiles = Table(PROFILE_COLUMNS)
         self.stations = Table(STATION_COLUMNS)
         self.series = Table(TIMESERIES_COLUMNS + tuple(model.extra_series_columns))
+        #: the fields writer (None while output.fields is off) and run.log, once opened
+        self.fields: FieldWriter | None = None
+        self.run_log: _RunLog | None = None
         self.lock = RunLock(self.dir if resume else make_output_directory(self.dir)).acquire()
         try:
             keep = self._open(force, resume)
@@ -183,9 +186,9 @@ class RunWriter:
 
     def _abandon(self) -> None:
         """Close what the opening got to and release the lock (the opening failed)."""
-        if getattr(self, "fields", None) is not None:
+        if self.fields is not None:
             self.fields.close()
-        if getattr(self, "run_log", None) is not None:
+        if self.run_log is not None:
             self.run_log.close()
         self.lock.release()
 
