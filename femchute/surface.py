@@ -37,7 +37,7 @@ class FreeSurface(ABC):
 
     #: whether material moves through the grid (markers): the Courant guard applies
     moves_material: bool = False
-    #: the :class:`~femchute.markers.MarkerSet` carrying the material (None: no markers)
+    # the MarkerSet carrying the material (None: no markers; Simulation.markers reads it)
     markers: MarkerSet | None = None
 
     def __init__(self, grid: OverlayGrid):
