@@ -371,7 +371,7 @@ class Output:
 
 
 @dataclass(frozen=True)
-class Discretisation:
+class DiscretisationSection:
     """Spatial discretisation and linear solver."""
     scheme: str = key("taylor-hood-q2q1", doc="element pair (see `femchute schemes`)",
                       choices=ELEMENT_PAIRS)
@@ -403,7 +403,7 @@ class Discretisation:
 SECTIONS: dict[str, type] = {
     "case": CaseSection, "geometry": Geometry, "material": Material, "basal": Basal,
     "inflow": Inflow, "initial": Initial, "mesh": Mesh, "time": Time, "output": Output,
-    "discretisation": Discretisation,
+    "discretisation": DiscretisationSection,
 }
 #: sections each kind must have; the others it may not have
 _KIND_SECTIONS = {"chute": {"inflow"}, "layer": {"initial"}, "release": {"initial"}}
@@ -422,7 +422,7 @@ class Case:
     output: Output
     inflow: Inflow | None = None
     initial: Initial | None = None
-    discretisation: Discretisation = field(default_factory=Discretisation)
+    discretisation: DiscretisationSection = field(default_factory=DiscretisationSection)
     source: str = ""
 
     @property
@@ -670,8 +670,8 @@ def _check_grading(case: Case) -> None:
         return
     from .discretisation import get_scheme, schemes
     scheme = case.discretisation.scheme
-    if not getattr(get_scheme(scheme), "supports_graded", False):
-        able = [n for n, c in schemes().items() if getattr(c, "supports_graded", False)]
+    if not get_scheme(scheme).supports_graded:
+        able = [n for n, c in schemes().items() if c.supports_graded]
         raise CaseError(f"discretisation.scheme = {scheme!r} does not support a graded mesh "
                         "(mesh.x_breaks, x_ratios, z_breaks, z_ratios): use a uniform mesh"
                         + (" or " + ", ".join(repr(n) for n in able) if able else ""))

@@ -157,9 +157,9 @@ class Simulation:
             g_cos = g * (math.cos(self.zeta) if bed.straight
                          else np.cos(np.radians(bed.inclination_deg_at(X))))
             return g_cos * np.maximum(np.interp(X, centres, depth) - Z, 0.0)
-        nu = self.disc.n_velocity
+        n_vel = self.disc.n_velocity
         out = x.copy()
-        out[nu:] = self.disc.interpolate(pressure=hydrostatic)[nu:]
+        out[n_vel:] = self.disc.interpolate(pressure=hydrostatic)[n_vel:]
         return out
 
     def _dirichlet_conditions(self):
@@ -207,7 +207,7 @@ class Simulation:
         of a cut cell's dry part hold the extrapolation of its polynomial from the fluid
         part (up to (1/φ)² times its values for a fluid fraction φ), which moves no
         material: bounding Δt by them let one dry corner shrink Δt by 10⁴ in 50 steps."""
-        nu = self.disc.n_velocity
+        n_vel = self.disc.n_velocity
         x = self.x if x is None else x
         if self.surface.moves_material:
             positions = self.surface.markers.positions
@@ -216,8 +216,8 @@ class Simulation:
             u = max(np.abs(vel[:, 0]).max(initial=0.0), u_floor)
             w = np.abs(vel[:, 1]).max(initial=0.0)
         else:
-            u = max(np.abs(x[0:nu:2]).max(initial=0.0), u_floor)
-            w = np.abs(x[1:nu:2]).max(initial=0.0)
+            u = max(np.abs(x[0:n_vel:2]).max(initial=0.0), u_floor)
+            w = np.abs(x[1:n_vel:2]).max(initial=0.0)
         if self.disc.graded:
             return self._graded_courant_rate(x, u_floor)
         return max(u / self.disc.dx, w / self.disc.dz)
@@ -226,7 +226,7 @@ class Simulation:
         """:meth:`courant_rate` on a graded grid: per cell, max(|u|/Δx_i, |w|/Δz_j) of each
         marker over the cell that holds it (of each velocity node over the smallest cell
         that touches it, for a layer), and the inflow floor over the inlet column."""
-        nu, g = self.disc.n_velocity, self.grid
+        n_vel, g = self.disc.n_velocity, self.grid
         if self.surface.moves_material:
             pts = self.surface.markers.positions
             vel = (np.asarray(self.disc.marker_velocity_at(x, pts)) if len(pts)
@@ -234,8 +234,8 @@ class Simulation:
             i, j = g.locate(pts)
             hx, hz = g.widths[i], g.heights[j]
         else:
-            loc = self.disc.velocity_dof_locations()[:, 0:nu:2]
-            vel = np.column_stack([x[0:nu:2], x[1:nu:2]])
+            loc = self.disc.velocity_dof_locations()[:, 0:n_vel:2]
+            vel = np.column_stack([x[0:n_vel:2], x[1:n_vel:2]])
             sizes = []
             for eps in (-1e-9, 1e-9):       # the cells on either side of a node on a line
                 i, j = g.locate(loc.T + eps * np.array([g.length, g.height]))
@@ -332,7 +332,7 @@ class Simulation:
     @property
     def markers(self):
         """The marker set of a marker-tracked surface (None for fixed layers)."""
-        return getattr(self.surface, "markers", None)
+        return self.surface.markers
 
     def column_depth(self) -> np.ndarray:
         """Flow depth at the grid-column centres (m), from the free-surface strategy."""
@@ -435,10 +435,6 @@ class Simulation:
             timings_s=dict(self.timings), mass_balance=self.mass_balance(), **extra)
 
     # ------------------------------------------------------------- checkpoint state
-    #: state keys added after checkpoint format 3 was fixed: an older checkpoint without them
-    #: is resumed with their defaults (load_state)
-    STATE_KEYS_ADDED = ("courant_retries", "active_set_cycles", "stopped_by")
-
     def state(self) -> dict:
         """Everything the time loop needs to continue exactly (a checkpoint): the
         simulation's own counters and each component's :meth:`state`."""
@@ -458,8 +454,8 @@ class Simulation:
             raise SimulationError(f"checkpoint has {len(st['x'])} unknowns, the case "
                                   f"{self.disc.n_dofs}: not the same mesh")
         self.t, self.steps, self.solves = st["t"], st["steps"], st["solves"]
-        self.courant_retries = int(st.get("courant_retries", 0))   # (older checkpoints: 0)
-        self.active_set_cycles = int(st.get("active_set_cycles", 0))
+        self.courant_retries = int(st["courant_retries"])
+        self.active_set_cycles = int(st["active_set_cycles"])
         self.dt_last, self.dt_range = st["dt_last"], list(st["dt_range"])
         self.x = st["x"].copy()
         self.active_cells = st["active_cells"].copy()
@@ -473,7 +469,7 @@ class Simulation:
         self.disc.load_cache_state(st["assembly_cache"])
         # a run stopped by time.stop_kinetic_energy stays stopped where it stopped (its
         # checkpoint there is written after the stop; a resume of it must not run on)
-        stopped = st.get("stopped_by")
+        stopped = st["stopped_by"]
         if stopped not in (None, "kinetic_energy"):
             raise SimulationError(f"checkpoint: stopped_by = {stopped!r} is not a stop")
         self.stopped_by = stopped
@@ -501,7 +497,7 @@ class Simulation:
         if courant is None:                     # a step without fluid cells
             courant = self.dt_last * self.courant_rate()
         if courant > 1.0:
-            nu = self.disc.n_velocity
+            n_vel = self.disc.n_velocity
             raise SimulationError(f"Courant number {courant:.3g} > 1 after step {self.steps} "
                                   f"at t = {self.t:.6g} s (largest velocity dof "
-                                  f"{np.abs(self.x[:nu]).max():.3g} m/s): the run blew up")
+                                  f"{np.abs(self.x[:n_vel]).max():.3g} m/s): the run blew up")

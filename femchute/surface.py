@@ -12,8 +12,10 @@ A strategy answers, for the simulation (docs/theory-surface.md):
 * ``column_depth()``, ``mass_balance()``, ``flux_in``, ``flux_out``: diagnostics;
 * ``state()`` / ``load_state(state)``: what a checkpoint needs to continue exactly.
 
-Two strategies: :class:`MarkerSurface` (the paper's MAC markers with a silo inflow, kind
-"chute") and :class:`FixedLayer` (an x-periodic layer of fixed depth, kind "layer").
+Three strategies, one per case kind: :class:`SiloFedChute` (the paper's MAC markers with a silo
+inflow, kind "chute"), :class:`ReleasedMaterial` (markers released from a layer or a column,
+no inflow, kind "release") and :class:`FixedLayer` (an x-periodic layer of fixed depth, kind
+"layer").  The first two share the marker tracking of :class:`MarkerTrackedSurface`.
 """
 from __future__ import annotations
 
@@ -26,8 +28,8 @@ import numpy as np
 from .cutcell import FluidRegion, fluid_region
 from .markers import Injector, MarkerSet, OverlayGrid, inflow_profile
 
-__all__ = ["FreeSurface", "MarkerTracked", "MarkerSurface", "ReleasedMaterial", "FixedLayer",
-           "make_surface", "seed_region"]
+__all__ = ["FreeSurface", "MarkerTrackedSurface", "SiloFedChute", "ReleasedMaterial",
+           "FixedLayer", "make_surface", "seed_region"]
 
 
 class FreeSurface(ABC):
@@ -35,6 +37,8 @@ class FreeSurface(ABC):
 
     #: whether material moves through the grid (markers): the Courant guard applies
     moves_material: bool = False
+    # the MarkerSet carrying the material (None: no markers; Simulation.markers reads it)
+    markers: MarkerSet | None = None
 
     def __init__(self, grid: OverlayGrid):
         self.grid = grid
@@ -130,7 +134,7 @@ class FixedLayer(FreeSurface):
                 "initial": v, "error": 0.0, "relative_error": 0.0}
 
 
-class MarkerTracked(FreeSurface):
+class MarkerTrackedSurface(FreeSurface):
     """Material carried by marker particles (docs/theory-surface.md): the fluid region, the
     velocity extension, the motion of the markers and their mass balance.  With
     ``cut_cells`` the region is the :class:`~femchute.cutcell.FluidRegion` below the height
@@ -188,10 +192,10 @@ class MarkerTracked(FreeSurface):
     def extend(self, disc, x, solved_dofs, fixed):
         """Velocity extension (docs/theory-surface.md): dofs neither solved nor fixed take the
         mean of their valued lattice neighbours, a few node layers outward."""
-        nu = disc.n_velocity
-        known = np.zeros(nu, dtype=bool)
-        known[solved_dofs[solved_dofs < nu]] = True
-        known[fixed[fixed < nu]] = True
+        n_vel = disc.n_velocity
+        known = np.zeros(n_vel, dtype=bool)
+        known[solved_dofs[solved_dofs < n_vel]] = True
+        known[fixed[fixed < n_vel]] = True
         x_ext, _ = disc.extend_velocity(x, np.flatnonzero(known))
         return x_ext
 
@@ -252,7 +256,7 @@ class MarkerTracked(FreeSurface):
         self._flux_out = state["flux_out"]
 
 
-class MarkerSurface(MarkerTracked):
+class SiloFedChute(MarkerTrackedSurface):
     """The paper's chute: markers with a silo inflow (docs/theory-surface.md).
 
     The inlet x = 0 imposes u = (u_in(z), 0) for z ≤ h_in and u = 0 on the gate wall above;
@@ -385,7 +389,7 @@ def seed_pool(grid: OverlayGrid, k: int, depth: float, bed) -> MarkerSet:
     return MarkerSet.seed(grid, k, region=lambda x, z: bed.vertical_height(x, z) < level)
 
 
-class ReleasedMaterial(MarkerTracked):
+class ReleasedMaterial(MarkerTrackedSurface):
     """Material released at t = 0 from a layer or a column (kind "release"), no inflow.
 
     ``sides``: "walls" (free-slip walls at x = 0 and x = L: u = 0 there), "periodic"
@@ -501,6 +505,6 @@ def make_surface(case, grid: OverlayGrid) -> FreeSurface:
                                    density=case.material.density,
                                    bed=bed_curve_of(case.geometry))
     else:
-        surface = MarkerSurface(grid, case.mesh.markers_per_cell, case.inflow, cut, floor)
+        surface = SiloFedChute(grid, case.mesh.markers_per_cell, case.inflow, cut, floor)
     surface.overhang_marker_fraction = case.discretisation.overhang == "marker-fraction"
     return surface

@@ -10,11 +10,9 @@ A step on a :class:`~femchute.cutcell.FluidRegion` with cut cells is assembled a
   triangles of a P2–P1 cell);
 * the wet part {η > 0} of the cut cells' bed edges (bed pressure, normal viscous stress,
   friction and drag as on whole cells);
-* the CutFEM ghost penalty on the faces of the cut cells' mesh elements:
-  γ Σ_F Σ_k (ν_F h^{2k−1} + h^{2k+1}/Δt) ∫_F [∂ⁿᵏu]·[∂ⁿᵏv] ds for k = 1, 2 (h the element's
-  height over the face, Δx Δz/|F| on the structured grid, the mean of the two cells' heights
-  on a graded one), which vanishes on fields that are one polynomial across the face
-  (docs/theory-surface.md, "Cut cells").
+* the CutFEM ghost penalty, velocity and pressure, on the faces of the cut cells' mesh
+  elements (docs/theory-surface.md, "Cut cells"; h the element's height over the face,
+  Δx Δz/|F| on the structured grid, the mean of the two cells' heights on a graded one).
 
 The second normal derivative is the difference of first normal derivatives at the face and at
 a point ½ h inside the element along the normal: exact for the shipped elements, whose first
@@ -34,7 +32,7 @@ from ..cutcell import FluidRegion, require_region
 from .assembly import at_points, bed_coefficients, effective_viscosity, has_bed_terms, sorted_union
 from .system import StepSystem
 
-__all__ = ["assemble_cut", "basis_at", "ghost_penalty", "reference_points"]
+__all__ = ["assemble_cut", "basis_at", "ghost_penalty_matrix", "reference_points"]
 
 
 def reference_points(disc, elems, xg):
@@ -88,9 +86,9 @@ def _group_terms(disc, group, x_adv, x_old, inv_dt, gravity, visc):
     """Matrix entries, right-hand side and per-element data of one group of cut elements
     (elems, cells, s, t, w) integrated over their fluid parts."""
     elems, cells, s, t, w = group
-    nu = disc.n_velocity
+    n_vel = disc.n_velocity
     ud = disc.velocity_basis.element_dofs[:, elems]                          # (nl, m)
-    pd = disc.pressure_basis.element_dofs[:, elems] + nu                     # (np, m)
+    pd = disc.pressure_basis.element_dofs[:, elems] + n_vel                  # (np, m)
     xg = _global_points(disc, cells, s, t)
     Phi, dPhi, Psi = basis_at(disc, elems, xg)
     if disc.mapped:         # the rule's weights are of the grid cell: times det J/(Δs Δn)
@@ -151,10 +149,10 @@ def _cols(a, b):
 def _bed_terms(disc, cut, x_adv, x_old, visc, friction_of, n, zero):
     """(friction, normal) of the wet parts of the cut cells' bed edges: ∫ c (p + 2 ν ∂x u_x)
     v_x ds (+ ∫ k u_x v_x ds) with c, k from ``friction_of`` (friction) or c = 1 (normal)."""
-    nu = disc.n_velocity
+    n_vel = disc.n_velocity
     elems = disc.cut_bed_elements(cut.bed_cells)
     ud = disc.velocity_basis.element_dofs[:, elems]
-    pd = disc.pressure_basis.element_dofs[:, elems] + nu
+    pd = disc.pressure_basis.element_dofs[:, elems] + n_vel
     xg = _global_points(disc, cut.bed_cells, cut.bed_s, np.zeros_like(cut.bed_s))
     Phi, dPhi, Psi = basis_at(disc, elems, xg)
     grad = np.einsum("ke,ekcdq->ecdq", x_adv[ud], dPhi)
@@ -215,9 +213,11 @@ def _element_areas(disc, elems):
     return hx * hz
 
 
-def ghost_penalty(disc, cut_elems, active_elems, nu_of, inv_dt, n):
-    """The ghost-penalty matrix (module docstring) on the faces of ``cut_elems``; ``nu_of``
-    (n_elements,) the mean ν_eff of the cut elements' fluid parts, NaN elsewhere."""
+def ghost_penalty_matrix(disc, cut_elems, active_elems, nu_of, inv_dt, n):
+    """The ghost-penalty matrix (docs/theory-surface.md, "Cut cells"): velocity block
+    γ Σ_F Σ_k (ν_F h^{2k−1} + h^{2k+1}/Δt) ∫_F [∂ⁿᵏu]·[∂ⁿᵏv] ds, k = 1, 2, and the pressure
+    block, on the faces of ``cut_elems``; ``nu_of`` (n_elements,) the mean ν_eff of the cut
+    elements' fluid parts, NaN elsewhere."""
     faces, A, B = _faces(disc, cut_elems, active_elems)
     if len(faces) == 0:
         return sp.csr_matrix((n, n))
@@ -239,7 +239,7 @@ def ghost_penalty(disc, cut_elems, active_elems, nu_of, inv_dt, n):
     nA, nB = nu_of[A], nu_of[B]
     nu_f = 0.5 * (np.where(np.isnan(nA), nB, nA) + np.where(np.isnan(nB), nA, nB))
     nu_f = np.nan_to_num(nu_f)
-    gamma = disc.ghost_penalty
+    gamma = disc.ghost_penalty_coefficient
     udofs = disc.velocity_basis.element_dofs
     dofs = np.concatenate([udofs[:, A], udofs[:, B]])
     G = 0.0
@@ -248,15 +248,16 @@ def ghost_penalty(disc, cut_elems, active_elems, nu_of, inv_dt, n):
         c = gamma * (nu_f * h ** (2 * k - 1) + h ** (2 * k + 1) * inv_dt)
         G = G + np.einsum("f,facq,fbcq,q->fab", c * length, J, J, gw, optimize=True)
     G = sp.csr_matrix((np.ravel(G), (_rows(dofs, dofs), _cols(dofs, dofs))), shape=(n, n))
-    return G + _pressure_ghost_penalty(disc, A, B, xq, normal, h, length, gw, nu_f, inv_dt, n)
+    return G + _pressure_ghost_penalty_matrix(disc, A, B, xq, normal, h, length, gw, nu_f,
+                                              inv_dt, n)
 
 
-def _pressure_ghost_penalty(disc, A, B, xq, normal, h, length, gw, nu_f, inv_dt, n):
+def _pressure_ghost_penalty_matrix(disc, A, B, xq, normal, h, length, gw, nu_f, inv_dt, n):
     """The pressure block of the ghost penalty, −γ_p Σ_F Σ_j h^{2j+1}/(ν_F + h²/Δt)
     ∫_F [∂ⁿʲp][∂ⁿʲq] ds: j = 1 for a continuous pressure (its jump is zero), j = 0, 1 for a
     discontinuous one.  The first normal derivative is the difference quotient of the values
     at the face and ½ h inside, exact for the shipped pressures (linear along the normal)."""
-    gamma = disc.pressure_ghost_penalty
+    gamma = disc.pressure_ghost_penalty_coefficient
     if not gamma:
         return sp.csr_matrix((n, n))
 
@@ -275,9 +276,9 @@ def _pressure_ghost_penalty(disc, A, B, xq, normal, h, length, gw, nu_f, inv_dt,
         J = np.concatenate([jA, -jB], axis=1)                            # (nf, 2 np, nq)
         c = -gamma * h ** power / (nu_f + h ** 2 * inv_dt)
         G = G + np.einsum("f,faq,fbq,q->fab", c * length, J, J, gw, optimize=True)
-    nu = disc.n_velocity
+    n_vel = disc.n_velocity
     pdofs = disc.pressure_basis.element_dofs
-    dofs = np.concatenate([pdofs[:, A], pdofs[:, B]]) + nu
+    dofs = np.concatenate([pdofs[:, A], pdofs[:, B]]) + n_vel
     return sp.csr_matrix((np.ravel(G), (_rows(dofs, dofs), _cols(dofs, dofs))), shape=(n, n))
 
 
@@ -318,7 +319,7 @@ def assemble_cut(disc, region: FluidRegion, x_adv, x_old, dt, gravity, viscosity
         kept = g["area"] >= floor * cell_area / disc.elements_per_cell
         active += [g["ud"], g["pd"][:, kept]]
     cut_elems = np.concatenate([g["elems"] for g in groups])
-    base = base + ghost_penalty(disc, cut_elems, disc.mesh_elements(cells), nu_of, inv_dt, n)
+    base = base + ghost_penalty_matrix(disc, cut_elems, disc.mesh_elements(cells), nu_of, inv_dt, n)
     if len(cut.bed_cells):
         fc, nc = _bed_terms(disc, cut, x_adv, x_old, visc, friction_of, n, zero)
         friction, normal = friction + fc, normal + nc

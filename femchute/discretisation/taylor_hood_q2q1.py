@@ -186,10 +186,10 @@ class TaylorHoodQ2Q1(Q2Lattice):
         r = self._reference()
         cut = require_region(region, "TaylorHoodQ2Q1.assemble_region").cut
         cells = np.asarray(region.cells, dtype=np.int64)
-        nu, npr = self.n_velocity, self.n_pressure
-        n = nu + npr
+        n_vel, npr = self.n_velocity, self.n_pressure
+        n = n_vel + npr
         ud = r["udofs"][:, cells]                                  # (18, ne)
-        pd = r["pdofs"][:, cells] + nu                             # (4, ne)
+        pd = r["pdofs"][:, cells] + n_vel                          # (4, ne)
         inv_dt = 0.0 if not np.isfinite(dt) else 1.0 / dt
         if self.graded:
             Ae, De = self._graded_cell_matrices(r, x_adv[ud], inv_dt, viscosity_of, x_adv[pd],
@@ -212,8 +212,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         vals = np.concatenate([Ae.ravel(), De.transpose(0, 2, 1).ravel(), De.ravel()])
         base = self._gather(cells, rows_cols, vals, n)
         if cut is not None:
-            base = (base + self._ghost_penalty(r, cells, cut.cells, nu_c, inv_dt, n)
-                    + self._pressure_ghost_penalty(r, cells, cut.cells, nu_c, inv_dt, n))
+            base = (base + self._velocity_ghost_penalty_matrix(r, cells, cut.cells, nu_c, inv_dt, n)
+                    + self._pressure_ghost_penalty_matrix(r, cells, cut.cells, nu_c, inv_dt, n))
         rhs = (self._cell_rhs(r, ud, x_old, gravity, inv_dt, n, cells) if cut_terms is None
                else self._cut_rhs(r, ud, x_old, gravity, inv_dt, n, *cut_terms, cells=cells))
         active = self._gather_cache.get("active")
@@ -268,8 +268,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         the cut cells' wet-part points: u_x values bPhi (nb, 18, nq), ∂x u_x bdx (nb, 18, nq),
         pressure values bPsi (nb, 4, nq), weights bw (nb, nq), x_q, uⁿ_b and ν_eff there (from
         |D| and, if the rheology needs it, the pressure of x_adv at the points)."""
-        nu_dofs = self.n_velocity
-        bud, bpd = r["udofs"][:, cells], r["pdofs"][:, cells] + nu_dofs
+        n_vel = self.n_velocity
+        bud, bpd = r["udofs"][:, cells], r["pdofs"][:, cells] + n_vel
         nb = len(cells)
         if cut is None and self.graded:         # bed edges of row 0: r_z = 1, r_x per column
             rx = r["rx"][cells // self.nz]
@@ -372,22 +372,23 @@ class TaylorHoodQ2Q1(Q2Lattice):
 
     def _cell_rhs(self, r, ud, x_old, gravity, inv_dt, n, cells=None):
         """Right-hand side: body force ∫ g·v and, for finite Δt, M uⁿ/Δt."""
-        nu = self.n_velocity
+        n_vel = self.n_velocity
         rhs = np.zeros(n)
         fe = gravity[0] * r["load"][0] + gravity[1] * r["load"][1]             # (18,)
         if self.graded:                                     # r_x r_z times cell 0's
             area = np.prod(self._cell_factors(r, cells), axis=0)              # (ne,)
             fe = fe[:, None] * area[None, :]
-            rhs[:nu] = np.bincount(ud.ravel(), weights=fe.ravel(), minlength=nu)
+            rhs[:n_vel] = np.bincount(ud.ravel(), weights=fe.ravel(), minlength=n_vel)
             if inv_dt:
                 me = inv_dt * (r["mass"] @ x_old[ud]) * area[None, :]
-                rhs[:nu] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=nu)
+                rhs[:n_vel] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=n_vel)
             return rhs
-        rhs[:nu] = np.bincount(ud.ravel(), weights=np.broadcast_to(fe[:, None], ud.shape).ravel(),
-                               minlength=nu)
+        rhs[:n_vel] = np.bincount(ud.ravel(),
+                                  weights=np.broadcast_to(fe[:, None], ud.shape).ravel(),
+                                  minlength=n_vel)
         if inv_dt:
             me = inv_dt * (r["mass"] @ x_old[ud])                                 # (18, ne)
-            rhs[:nu] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=nu)
+            rhs[:n_vel] += np.bincount(ud.ravel(), weights=me.ravel(), minlength=n_vel)
         return rhs
 
     # ------------------------------------------------------------------ cut cells
@@ -548,7 +549,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
             nu_b = np.where(is_cut[B], nu_cell[B], nu_cell[A])
             yield normal, h, A, B, 0.5 * (nu_a + nu_b)
 
-    def _ghost_penalty(self, r, cells, cut_cells, nu_cut, inv_dt, n):
+    def _velocity_ghost_penalty_matrix(self, r, cells, cut_cells, nu_cut, inv_dt, n):
         """Ghost penalty on the faces of cut cells with their active neighbours:
         γ Σ_F Σ_k (ν_F h^{2k−1} + h^{2k+1}/Δt) ∫_F [∂ⁿᵏu]·[∂ⁿᵏv] ds (k = 1, 2), which
         controls the velocity polynomial of a cell with a small fluid part from its
@@ -566,8 +567,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
                 rows.append(dofs[:, a_idx].ravel())
                 cols.append(dofs[:, b_idx].ravel())
                 continue
-            c1 = self.ghost_penalty * (nu_f * h + h**3 * inv_dt)
-            c2 = self.ghost_penalty * (nu_f * h**3 + h**5 * inv_dt)
+            c1 = self.ghost_penalty_coefficient * (nu_f * h + h**3 * inv_dt)
+            c2 = self.ghost_penalty_coefficient * (nu_f * h**3 + h**5 * inv_dt)
             vals.append((c1[:, None] * g1[None, :] + c2[:, None] * g2[None, :]).ravel())
             rows.append(dofs[:, a_idx].ravel())
             cols.append(dofs[:, b_idx].ravel())
@@ -576,12 +577,12 @@ class TaylorHoodQ2Q1(Q2Lattice):
         return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
                                                      np.concatenate(cols))), shape=(n, n))
 
-    def _pressure_ghost_penalty(self, r, cells, cut_cells, nu_cut, inv_dt, n):
+    def _pressure_ghost_penalty_matrix(self, r, cells, cut_cells, nu_cut, inv_dt, n):
         """The pressure block of the ghost penalty on the same faces,
         −γ_p Σ_F h³/(ν_F + h²/Δt) ∫_F [∂ₙp][∂ₙq] ds (the Q1 pressure is continuous, so
         only its normal derivative jumps); it vanishes on a pressure linear across the face
         (hydrostatic).  Equal to the generic assembly's (``cut_generic``) to round-off."""
-        if not self.pressure_ghost_penalty:
+        if not self.pressure_ghost_penalty_coefficient:
             return sp.csr_matrix((n, n))
         rows, cols, vals = [], [], []
         for normal, h, A, B, nu_f in self._cut_faces(cells, cut_cells, nu_cut):
@@ -591,7 +592,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
                 sc = np.concatenate([np.repeat(1.0 / hA[:, None], 4, 1),
                                      np.repeat(1.0 / hB[:, None], 4, 1)], axis=1)
                 G = G[None] * sc[:, :, None] * sc[:, None, :] * length[:, None, None]
-            c = -self.pressure_ghost_penalty * h**3 / (nu_f + h**2 * inv_dt)
+            c = -self.pressure_ghost_penalty_coefficient * h**3 / (nu_f + h**2 * inv_dt)
             dofs = np.concatenate([r["pdofs"][:, A], r["pdofs"][:, B]]).T + self.n_velocity
             vals.append((c[:, None, None] * G[None]).ravel())
             rows.append(np.repeat(dofs, 8, axis=1).ravel())
@@ -643,7 +644,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
                            (2, g2, nu_f * h**3 + h**5 * inv_dt)):
             sa = np.where(side_a[None, :], hB[:, None] ** -k, hA[:, None] ** -k)
             sb = np.where(side_b[None, :], hB[:, None] ** -k, hA[:, None] ** -k)
-            out = out + (self.ghost_penalty * coef * length)[:, None] * g[None, :] * sa * sb
+            gamma = self.ghost_penalty_coefficient
+            out = out + (gamma * coef * length)[:, None] * g[None, :] * sa * sb
         return out.ravel()
 
     def _face_jump_entries(self, normal: int):
@@ -659,7 +661,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
 
     def _cut_rhs(self, r, ud, x_old, gravity, inv_dt, n, idx, mass_cut, load_cut, cells=None):
         """:meth:`_cell_rhs` with the cut cells' load and mass over their fluid parts."""
-        nu = self.n_velocity
+        n_vel = self.n_velocity
         fe = np.repeat((gravity[0] * r["load"][0] + gravity[1] * r["load"][1])[:, None],
                        ud.shape[1], axis=1)                                  # (18, ne)
         area = np.prod(self._cell_factors(r, cells), axis=0) if self.graded else None
@@ -673,16 +675,16 @@ class TaylorHoodQ2Q1(Q2Lattice):
             me[:, idx] = inv_dt * np.einsum("eij,je->ie", mass_cut, x_old[ud[:, idx]])
             fe = fe + me
         rhs = np.zeros(n)
-        rhs[:nu] = np.bincount(ud.ravel(), weights=fe.ravel(), minlength=nu)
+        rhs[:n_vel] = np.bincount(ud.ravel(), weights=fe.ravel(), minlength=n_vel)
         return rhs
 
     def _bed_terms(self, r, bed_cells, x_adv, x_old, viscosity_of, n, zero):
         """(friction_for, normal): a function friction_of -> the bed friction matrix
         (``zero`` without friction) and a function that builds the normal-force operator (the
         bed term with c_F = 1), both from the bed data (ν_eff, x_q, uⁿ_b) of this assembly."""
-        nu = self.n_velocity
+        n_vel = self.n_velocity
         bud = r["udofs"][:, bed_cells]                              # (18, nb)
-        bpd = r["pdofs"][:, bed_cells] + nu
+        bpd = r["pdofs"][:, bed_cells] + n_vel
         bg = np.einsum("ie,icdq->ecdq", x_adv[bud], r["bdPhi"])     # (nb, 2, 2, 3)
         nu_b = effective_viscosity(viscosity_of,
                                    strain_rate_norm(bg[:, 0, 0], bg[:, 0, 1],
