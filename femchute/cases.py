@@ -381,14 +381,46 @@ class Discretisation:
                         choices=("height-function", "marker-fraction"))
 
 
+def _all_positive_numbers(v):
+    return all(c > 0 for c in v)
+
+
+POS_LIST = (_all_positive_numbers, "a list of numbers > 0")
+
+
+@dataclass(frozen=True)
+class Walls:
+    """Walls across the flow: bed-normal blocks of whole grid cells (docs/theory-walls.md).
+
+    For chutes and releases; each wall is a no-slip or free-slip block of columns and rows,
+    and the force of the material on it is written to timeseries.csv and summary.json."""
+    positions: list = key([], unit="m", doc="down-slope coordinate x of each wall's upstream "
+                          "face, increasing, each on a grid line inside (0, geometry.length) "
+                          "(a wall does not cover the first column, the chute's inlet strip); "
+                          "[] for none (the force on a release's wall at x = L is still "
+                          "reported)", kinds=("chute", "release"))
+    heights: list = key([], unit="m", doc="height of each wall above the bed, on a grid line, "
+                        "<= geometry.height (material that would overtop a wall stops the "
+                        "run: overtopping is not modelled)", kinds=("chute", "release"),
+                        check=POS_LIST)
+    thicknesses: list = key(None, unit="m", doc="down-slope thickness of each wall, its "
+                            "downstream face on a grid line before x = geometry.length, the "
+                            "walls at least one column apart (unset: one column each)",
+                            kinds=("chute", "release"), check=POS_LIST)
+    condition: str = key("no-slip", doc="velocity on the wall's faces: 'no-slip' (u = w = 0) "
+                         "or 'free-slip' (the face-normal component zero, the tangential "
+                         "traction zero)", kinds=("chute", "release"),
+                         choices=("no-slip", "free-slip"))
+
+
 SECTIONS: dict[str, type] = {
     "case": CaseSection, "geometry": Geometry, "material": Material, "basal": Basal,
     "inflow": Inflow, "initial": Initial, "mesh": Mesh, "time": Time, "output": Output,
-    "discretisation": Discretisation,
+    "discretisation": Discretisation, "walls": Walls,
 }
 #: sections each kind must have; the others it may not have
 _KIND_SECTIONS = {"chute": {"inflow"}, "layer": {"initial"}, "release": {"initial"}}
-_OPTIONAL_SECTIONS = {"discretisation"}
+_OPTIONAL_SECTIONS = {"discretisation", "walls"}
 
 
 @dataclass(frozen=True)
@@ -404,6 +436,7 @@ class Case:
     inflow: Inflow | None = None
     initial: Initial | None = None
     discretisation: Discretisation = field(default_factory=Discretisation)
+    walls: Walls | None = None
     source: str = ""
 
     @property
@@ -607,11 +640,41 @@ def _check_consistency(case: Case) -> None:
         raise CaseError(f"time.dt_min = {case.time.dt_min!r}: must be < time.dt_max = "
                         f"{case.time.dt_max!r}")
     _check_paper_law_surface(case)
+    if case.walls is not None:
+        _check_walls(case)
     if (case.kind in ("chute", "release") and case.discretisation.overhang != "height-function"
             and surface_of(case) != "cut-cell"):
         raise CaseError(f"discretisation.overhang = {case.discretisation.overhang!r} is for "
                         "discretisation.surface = 'cut-cell' (whole cells already count every "
                         "cell holding a marker as full)")
+
+
+def _check_walls(case: Case) -> None:
+    """[walls]: for chutes and releases; the faces on grid lines, inside the domain, apart
+    (:func:`femchute.walls.resolve_walls`); a release's initial material not above a wall it
+    reaches (it would overtop at t = 0)."""
+    if case.kind == "layer":
+        raise CaseError("[walls] is for kind = 'chute' and kind = 'release', not kind = "
+                        "'layer' (an x-periodic layer of fixed depth has no free surface to "
+                        "pile against a wall)")
+    import numpy as np
+
+    from .grading import mesh_lines
+    from .walls import resolve_walls
+    g, m = case.geometry, case.mesh
+    xs, zs = mesh_lines(case)
+    xs = np.linspace(0.0, g.length, m.nx + 1) if xs is None else xs
+    zs = np.linspace(0.0, g.height, m.nz + 1) if zs is None else zs
+    walls = resolve_walls(case.walls, xs, zs)
+    if case.kind == "release" and case.initial.depth is not None:
+        ini = case.initial
+        reach = ini.width if ini.shape == "column" else g.length
+        for w in walls:
+            if reach > w.x_up and ini.depth > w.z_top:
+                raise CaseError(f"initial.depth = {ini.depth!r}: the released material reaches "
+                                f"wall {w.number} (x = {w.x_up:.6g} m) and stands above its "
+                                f"height walls.heights = {_toml_value(case.walls.heights)}: "
+                                "it would overtop at t = 0")
 
 
 def _check_grading(case: Case) -> None:

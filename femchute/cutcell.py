@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["CutQuadrature", "FluidRegion", "require_region", "surface_heights", "fluid_region",
-           "triangle_rules", "multivalued_columns"]
+           "triangle_rules", "multivalued_columns", "wall_surface_heights"]
 
 #: Gauss points per piece along x and through the fluid height
 N_S, N_T = 4, 3
@@ -192,9 +192,27 @@ def multivalued_columns(marker_fraction: np.ndarray) -> np.ndarray:
     return np.any(wet & below_dry, axis=1)
 
 
+def wall_surface_heights(eta: np.ndarray, h_centres: np.ndarray,
+                         solid_columns: np.ndarray) -> np.ndarray:
+    """η of :func:`surface_heights` with walls: at a column edge between a solid column (a
+    wall's, femchute.walls) and a fluid one η is the fluid column's centre depth, flat over
+    the half column next to the wall face as at x = 0 and x = L (so ∫ η dx over the fluid
+    columns is still Σ h_i Δx_i)."""
+    eta = eta.copy()
+    solid = np.asarray(solid_columns, dtype=bool)
+    h = np.asarray(h_centres, dtype=float)
+    k = np.arange(1, len(h))                       # interior edge k: columns k − 1 and k
+    left = solid[k] & ~solid[k - 1]                # wall on the right: its upstream face
+    right = solid[k - 1] & ~solid[k]               # wall on the left: its downstream face
+    eta[2 * k[left]] = h[k[left] - 1]
+    eta[2 * k[right]] = h[k[right]]
+    return eta
+
+
 def fluid_region(h_centres, nx: int, nz: int, dx: float, dz: float,
                  min_fraction: float, inlet_height: float = 0.0,
-                 periodic: bool = False, marker_fraction=None, lines=None) -> FluidRegion:
+                 periodic: bool = False, marker_fraction=None, lines=None,
+                 solid_columns=None) -> FluidRegion:
     """The full and cut cells below the surface through the column depths ``h_centres``
     (m, one per column) and the quadrature of the cut ones (see the module docstring).
 
@@ -206,7 +224,11 @@ def fluid_region(h_centres, nx: int, nz: int, dx: float, dz: float,
 
     ``lines`` = (xs, zs): the grid lines of a graded grid (dx, dz are then unused): every
     cell's rule is scaled by its own Δx_i, Δz_j, and the surface between column centres is
-    interpolated linearly in x (:func:`surface_heights`)."""
+    interpolated linearly in x (:func:`surface_heights`).
+
+    ``solid_columns`` (nx,) bool: the columns of walls across the flow (femchute.walls):
+    none of their cells is in the region, and η is flat at their faces
+    (:func:`wall_surface_heights`)."""
     if lines is not None:
         xs, zs = (np.asarray(v, dtype=float) for v in lines)
         hx, hz = np.diff(xs), np.diff(zs)
@@ -216,6 +238,8 @@ def fluid_region(h_centres, nx: int, nz: int, dx: float, dz: float,
         zb = np.arange(nz) * dz                                            # cell bottoms
         top = None
     eta = surface_heights(h_centres, inlet_height, periodic, widths=hx)
+    if solid_columns is not None:
+        eta = wall_surface_heights(eta, h_centres, solid_columns)
     i = np.arange(nx)
     ends = np.column_stack([eta[2 * i], eta[2 * i + 1], eta[2 * i + 2]])   # (nx, 3)
     lo, hi = ends.min(axis=1), ends.max(axis=1)
@@ -231,6 +255,9 @@ def fluid_region(h_centres, nx: int, nz: int, dx: float, dz: float,
         # whole-cell rule in these columns
         ends[multi] = zb[-1] + 2 * dz if top is None else top
         scale_of[multi] = np.minimum(phi[multi], 1.0)
+    if solid_columns is not None:
+        full[solid_columns] = False
+        touched[solid_columns] = False
     cut = touched & ~full
     ci, cj = np.nonzero(cut)
     if hx is not None:

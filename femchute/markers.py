@@ -232,7 +232,8 @@ class MarkerSet:
             return np.bincount(i, minlength=grid.nx) * self.area / grid.widths
         return np.bincount(i, minlength=grid.nx) * (self.area / grid.dx)
 
-    def kernel_depth(self, grid: OverlayGrid, periodic: bool = False) -> np.ndarray:
+    def kernel_depth(self, grid: OverlayGrid, periodic: bool = False,
+                     solid=None) -> np.ndarray:
         """Flow depth at the column centres (m), smoothed: ``h(x_i) = sum_m area K(x_i - x_m)``.
 
         K is the hat function of half-width dx (integral 1), so each marker spreads its area
@@ -242,18 +243,24 @@ class MarkerSet:
         exactly) but without the jump of a count when a marker crosses a
         column boundary; this is femchute's flow-depth definition in profiles.csv.
         ``periodic``: the hat wraps around x = L -> x = 0 instead of being mirrored.
+        ``solid`` (nx,) bool: columns of walls across the flow (femchute.walls), whose faces
+        mirror the hat as the ends do: a marker's weight on a solid column goes to its other
+        column.
         """
         h = np.zeros(grid.nx)
         if not self.n:
             return h
         if grid.graded:
-            return self._box_depth(grid, periodic)
+            return self._box_depth(grid, periodic, solid)
         s = self.positions[:, 0] / grid.dx - 0.5        # position in column-centre units
         if periodic:                # x-periodic: the hat wraps from the last column to the first
             i0 = np.floor(s).astype(np.int64)
             f = s - i0
-            h += np.bincount(np.mod(i0, grid.nx), weights=1.0 - f, minlength=grid.nx)
-            h += np.bincount(np.mod(i0 + 1, grid.nx), weights=f, minlength=grid.nx)
+            i0, i1 = np.mod(i0, grid.nx), np.mod(i0 + 1, grid.nx)
+            if solid is not None:
+                f = _off_solid(f, i0, i1, solid)
+            h += np.bincount(i0, weights=1.0 - f, minlength=grid.nx)
+            h += np.bincount(i1, weights=f, minlength=grid.nx)
             return h * (self.area / grid.dx)
         # within dx/2 of an end the hat's outer part is mirrored back onto the end column,
         # which is the same as giving the end column the whole weight: clip
@@ -261,11 +268,13 @@ class MarkerSet:
         i0 = np.floor(s).astype(np.int64)
         f = s - i0
         i1 = np.minimum(i0 + 1, grid.nx - 1)
+        if solid is not None:
+            f = _off_solid(f, i0, i1, solid)
         h += np.bincount(i0, weights=1.0 - f, minlength=grid.nx)
         h += np.bincount(i1, weights=f, minlength=grid.nx)
         return h * (self.area / grid.dx)
 
-    def _box_depth(self, grid: OverlayGrid, periodic: bool) -> np.ndarray:
+    def _box_depth(self, grid: OverlayGrid, periodic: bool, solid=None) -> np.ndarray:
         """:meth:`kernel_depth` on a graded grid: each marker's area spread uniformly over
         its footprint, the box [x_m − s/2, x_m + s/2] of the marker lattice's spacing s
         (``spacing[0]``, ≤ dx/k on a graded grid), shared among the columns in proportion to
@@ -286,6 +295,8 @@ class MarkerSet:
         ib, _ = grid.locate(np.column_stack([b, np.zeros_like(b)]))
         split = ia != ib
         fa = np.where(split, np.clip((xl[ia + 1] - np.clip(a, 0.0, L)) / s, 0.0, 1.0), 1.0)
+        if solid is not None:       # weight on a wall's column goes to the other column
+            fa = 1.0 - _off_solid(1.0 - fa, ia, ib, solid)
         h = np.bincount(ia, weights=fa, minlength=grid.nx)
         h += np.bincount(ib, weights=1.0 - fa, minlength=grid.nx)
         return h * self.area / grid.widths
@@ -525,6 +536,13 @@ def inflow_profile(kind: str, mean_velocity: float, height: float, alpha: float 
 
 
 # -- helpers -------------------------------------------------------------------------------------
+def _off_solid(f, i0, i1, solid):
+    """The weight f of column i1 (1 − f of i0) with nothing on a solid column: 0 where i1 is
+    solid, 1 where i0 is (and i1 is not)."""
+    solid = np.asarray(solid, dtype=bool)
+    return np.where(solid[i1], 0.0, np.where(solid[i0], 1.0, f))
+
+
 def _positive_int(k, name):
     if int(k) != k or k < 1:
         raise ValueError(f"{name} must be a positive integer, got {k!r}")

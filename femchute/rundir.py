@@ -558,9 +558,9 @@ SUMMARY_KEYS = ("status", "message", "solver", "scheme", "time_scheme", "linear_
                 "timings_s", "mass_balance")
 #: keys a summary may have besides: ``markers`` (chutes), ``active_set_unconverged_steps``
 #: (the stick bed law), ``x_front`` (the flow front), ``details`` (a dict of what only one
-#: solver has)
+#: solver has), ``walls`` (a list, one dict per wall across the flow: femchute.walls)
 SUMMARY_OPTIONAL_KEYS = ("markers", "active_set_unconverged_steps", "x_front", "h_max",
-                         "details", "run_id")
+                         "details", "run_id", "walls")
 #: keys of every summary's ``mass_balance`` (m² per unit width; more are allowed, e.g. the
 #: FEM's ``injected`` and ``bound_injection``, the FD's ``pending``)
 MASS_BALANCE_KEYS = ("inflow", "outflow", "escaped", "in_domain", "initial", "error",

@@ -33,6 +33,7 @@ from .rheology import make_rheology, needs_pressure
 from .scales import time_scale
 from .stepper import StepProblem, get_stepper
 from .surface import make_surface
+from .walls import make_walls
 
 __all__ = ["Simulation", "SimulationError", "build"]
 
@@ -95,9 +96,16 @@ class Simulation:
         else:
             self.grid = OverlayGrid(g.length, g.height, mesh.nx, mesh.nz)
         self.surface = make_surface(case, self.grid)
+        #: walls across the flow (femchute.walls.WallSet), None without [walls]
+        self.walls = make_walls(case, self.grid)
+        if self.walls is not None:
+            self.surface.attach_walls(self.walls)
+            self.walls.bind(self.disc)
         self.diagnostics = Diagnostics(self.disc, case, self.viscosity_of)
         fixed, fixed_values = self._dirichlet_conditions()
         self.x = self.surface.initial_solution(self.disc)
+        if self.walls is not None:
+            self.x[self.walls.dirichlet_dofs(self.disc)] = 0.0
         if needs_pressure(self.viscosity_of):
             self.x = self._with_hydrostatic_pressure(self.x)
         self.stepper = stepper_cls(StepProblem(
@@ -133,8 +141,9 @@ class Simulation:
     def guards(self) -> list:
         """The callbacks that stop a run that went wrong, run first after every step: the
         finite solution, and the Courant bound where markers move."""
-        return [self.check_finite] + ([self.check_courant] if self.surface.moves_material
-                                      else [])
+        return ([self.check_finite] + ([self.check_courant] if self.surface.moves_material
+                                       else [])
+                + ([self.check_walls] if self.walls is not None and len(self.walls) else []))
 
     def _with_hydrostatic_pressure(self, x):
         """x with the hydrostatic pressure g cos ζ (h(x) − z)⁺ (m²/s², h the surface's
@@ -161,6 +170,10 @@ class Simulation:
         inlet, inlet_values = self.surface.inlet_conditions(self.disc)
         fixed = np.concatenate([bed_fixed, inlet])
         values = np.concatenate([np.zeros(len(bed_fixed)), inlet_values])
+        if self.walls is not None:            # walls across the flow: zero (femchute.walls)
+            wall = self.walls.dirichlet_dofs(self.disc)
+            fixed = np.concatenate([fixed, wall])
+            values = np.concatenate([values, np.zeros(len(wall))])
         order = np.unique(fixed[::-1], return_index=True)[1]
         return fixed[::-1][order], values[::-1][order]
 
@@ -297,6 +310,8 @@ class Simulation:
             self.courant_retries += 1
             dt = shorter
         self.step_courant = courant
+        if self.walls is not None:
+            self.walls.measure(info.system, x, self.t + dt)
         self.active_set_cycles += bool(self.bed.cycled)
         if self.bed.limited:
             note = (f"step {self.steps + 1} at t = {self.t:.6g} s: the stick active set found "
@@ -347,7 +362,8 @@ class Simulation:
     def extra_series_columns(self) -> tuple[str, ...]:
         """The timeseries.csv columns after those of docs/outputs.md: the free-surface
         strategy's own (released material: ``x_front``, ``h_max``)."""
-        return tuple(self.surface.series_columns)
+        walls = self.walls.series_columns if self.walls is not None else ()
+        return tuple(self.surface.series_columns) + tuple(walls)
 
     def series_row(self) -> dict:
         """One timeseries.csv row of the current state."""
@@ -365,6 +381,8 @@ class Simulation:
                    mass_error=mb["error"], h_mid=h_mid, u_mean_mid=prof["u_mean"][0],
                    u_base_mid=prof["u_base"][0], steps=self.steps)
         row.update(self.surface.series_values())
+        if self.walls is not None:
+            row.update(self.walls.series_values())
         return row
 
     def output_rows(self) -> tuple[dict, dict]:
@@ -396,7 +414,8 @@ class Simulation:
         """Lines for the run log's header."""
         return [f"scheme {self.disc.name}, time scheme {self.stepper.name}, "
                 f"linear solver {self.solver}, bed law {self.bed.name}",
-                f"unknowns {self.disc.n_dofs} ({self.disc.ncells} cells)"]
+                f"unknowns {self.disc.n_dofs} ({self.disc.ncells} cells)",
+                *(self.walls.describe() if self.walls is not None else [])]
 
     def summary(self, status: str, message: str, wall: float) -> dict:
         """The fields of summary.json (the run checks them against the schema:
@@ -413,6 +432,8 @@ class Simulation:
                                     active_set_cycles=self.active_set_cycles)
         if self.bed.max_iterations:                  # a law with an active set (BedLaw)
             extra["active_set_unconverged_steps"] = self.bed.unconverged_steps
+        if self.walls is not None:
+            extra["walls"] = self.walls.summary()
         return dict(
             status=status, message=message, solver="femchute-fem", scheme=self.disc.name,
             time_scheme=self.stepper.name, linear_solver=self.solver, version=__version__,
@@ -432,7 +453,8 @@ class Simulation:
     def state(self) -> dict:
         """Everything the time loop needs to continue exactly (a checkpoint): the
         simulation's own counters and each component's :meth:`state`."""
-        return {"t": self.t, "steps": self.steps, "solves": self.solves,
+        walls = {} if self.walls is None else {"walls": self.walls.state()}
+        return {**walls, "t": self.t, "steps": self.steps, "solves": self.solves,
                 "courant_retries": self.courant_retries,
                 "active_set_cycles": self.active_set_cycles, "dt_last": self.dt_last,
                 "dt_range": list(self.dt_range), "x": self.x.copy(),
@@ -461,6 +483,8 @@ class Simulation:
         self.surface.load_state(st["surface"])
         self.surface.wall_time = self.timings["markers"]
         self.disc.load_cache_state(st["assembly_cache"])
+        if self.walls is not None:
+            self.walls.load_state(st["walls"])
         # a run stopped by time.stop_kinetic_energy stays stopped where it stopped (its
         # checkpoint there is written after the stop; a resume of it must not run on)
         stopped = st.get("stopped_by")
@@ -478,6 +502,13 @@ class Simulation:
         if not np.all(np.isfinite(self.x)):
             raise SimulationError(f"non-finite solution at t = {self.t:.6g} s, "
                                   f"step {self.steps}")
+
+    def check_walls(self, _=None) -> None:
+        """Stop when material stands in a wall's columns: it overtopped the wall, which is
+        not modelled (a callback; docs/theory-walls.md)."""
+        message = self.walls.overtopped(self.surface.markers.positions, self.t)
+        if message is not None:
+            raise SimulationError(message)
 
     def check_courant(self, _=None) -> None:
         """Stop when the new velocity would move markers more than one cell in the step

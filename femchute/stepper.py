@@ -46,6 +46,9 @@ class StepInfo:
     active_dofs: int = 0
     active: np.ndarray | None = None         # the dofs that touch a fluid cell (sorted)
     timings: dict = field(default_factory=lambda: {"assembly": 0.0, "solve": 0.0})
+    #: the system of the last solve (a StepSystem, which x_new solves): its residual
+    #: K x_new − f at Dirichlet dofs is their reaction (the wall forces, femchute.walls)
+    system: object = None
 
 
 @dataclass
@@ -203,7 +206,7 @@ def step_sweeps(problem, region: FluidRegion, x_start, x_mass, dt_mass, friction
     picard_iterations = problem.picard_iterations
     max_sweeps = picard_iterations + bed_law.max_iterations
     picard_done = 0
-    system = None
+    system = solved = None
     ordering = "minimum-degree"           # every fluid region (femchute.linsolve)
     x_new = x_start
     updater = _row_updater(problem, ordering)
@@ -233,6 +236,7 @@ def step_sweeps(problem, region: FluidRegion, x_start, x_mass, dt_mass, friction
         else:
             x_new = _solve_with_stuck_removed(system, problem, stick, rep, ordering)
         t2 = time.perf_counter()
+        solved = system
         info.timings["assembly"] += t1 - t0
         info.timings["solve"] += t2 - t1
         info.solves += 1
@@ -251,6 +255,7 @@ def step_sweeps(problem, region: FluidRegion, x_start, x_mass, dt_mass, friction
         if picard_done >= picard_iterations or info.picard_change < problem.picard_tolerance:
             break
         x_lin, system = x_new, None       # a Picard sweep: linearise at the new iterate
+    info.system = solved
     return x_new, info
 
 

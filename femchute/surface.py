@@ -156,6 +156,18 @@ class MarkerTracked(FreeSurface):
     #: cut cells: multi-valued columns take the markers' fraction instead of the height
     #: function (``discretisation.overhang = "marker-fraction"``; cutcell.fluid_region)
     overhang_marker_fraction = False
+    #: walls across the flow (a femchute.walls.WallSet with walls, :meth:`attach_walls`),
+    #: or None
+    walls = None
+
+    def attach_walls(self, walls) -> None:
+        """Keep the material out of the walls of ``walls`` (a femchute.walls.WallSet): the
+        height function mirrored at their faces, their cells never fluid, markers put back
+        out of them after each move (docs/theory-walls.md)."""
+        self.walls = walls if walls is not None and len(walls) else None
+
+    def _solid_columns(self):
+        return None if self.walls is None else self.walls.solid_columns
 
     def marker_fraction(self) -> np.ndarray:
         """(nx, nz) the markers' area in each cell over the cell's area."""
@@ -175,7 +187,8 @@ class MarkerTracked(FreeSurface):
             cells = fluid_region(self.column_depth(), g.nx, g.nz, g.dx, g.dz,
                                  self.min_fraction, self.inlet_height, self.periodic,
                                  marker_fraction=phi,
-                                 lines=(g.x_lines, g.z_lines) if g.graded else None)
+                                 lines=(g.x_lines, g.z_lines) if g.graded else None,
+                                 solid_columns=self._solid_columns())
         else:
             cells = FluidRegion.whole(np.nonzero(self.markers.fluid_cells(g))[0])
         self.wall_time += time.perf_counter() - t0
@@ -196,7 +209,10 @@ class MarkerTracked(FreeSurface):
         at x = L (outflow); remove those above z = H; then the inflow of the step."""
         t0 = time.perf_counter()
         m, g = self.markers, self.grid
+        before = m.positions.copy() if self.walls is not None else None
         m.advect(velocity_at, dt, grid=g)
+        if self.walls is not None:
+            self.walls.push_out(before, m.positions)
         out = 0
         if self.periodic:
             m.positions[:, 0] = np.mod(m.positions[:, 0], g.length)
@@ -218,7 +234,8 @@ class MarkerTracked(FreeSurface):
     def column_depth(self) -> np.ndarray:
         """The markers' area spread by a hat kernel of half-width dx (MarkerSet.kernel_depth:
         mass-consistent, smooth as markers cross columns)."""
-        return self.markers.kernel_depth(self.grid, periodic=self.periodic)
+        return self.markers.kernel_depth(self.grid, periodic=self.periodic,
+                                         solid=self._solid_columns())
 
     @property
     def flux_out(self) -> float:
@@ -403,6 +420,14 @@ class ReleasedMaterial(MarkerTracked):
         dofs, values = self.inlet_conditions(disc)
         x[dofs] = values
         return x
+
+    def attach_walls(self, walls) -> None:
+        """As :meth:`MarkerTracked.attach_walls`, and the markers seeded in the walls'
+        columns removed: the released volume is what stays outside them."""
+        super().attach_walls(walls)
+        if self.walls is not None:
+            self.walls.remove_seeded(self.markers)
+            self.initial_volume = self.markers.volume
 
     def mass_balance(self) -> dict:
         return self._balance(0.0, self.initial_volume)

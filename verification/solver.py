@@ -42,6 +42,9 @@ def check_supported(case) -> None:
     if case.kind not in ("chute", "layer"):
         raise CaseError(f"case.kind = {case.kind!r}: the FD reference runs 'chute' and "
                         "'layer' cases only")
+    if getattr(case, "walls", None) is not None:
+        raise CaseError("[walls]: the FD reference has no walls across the flow (femchute "
+                        "runs them)")
     from femchute.grading import is_graded
     if is_graded(case):
         raise CaseError("mesh.x_breaks/x_ratios/z_breaks/z_ratios: the FD reference runs on "
