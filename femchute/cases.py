@@ -670,7 +670,7 @@ def _check_walls(case: Case) -> None:
         ini = case.initial
         reach = ini.width if ini.shape == "column" else g.length
         for w in walls:
-            if reach > w.x_up and ini.depth > w.z_top:
+            if reach >= w.x_up * (1 - 1e-12) and ini.depth > w.z_top:
                 raise CaseError(f"initial.depth = {ini.depth!r}: the released material reaches "
                                 f"wall {w.number} (x = {w.x_up:.6g} m) and stands above its "
                                 f"height walls.heights = {_toml_value(case.walls.heights)}: "

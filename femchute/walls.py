@@ -185,6 +185,8 @@ class WallSet:
         #: (n,) the largest |normal force| so far, signed (N/m), and its time (s)
         self.peak = np.full(n, np.nan)
         self.peak_time = np.full(n, np.nan)
+        #: (len(walls),) markers put back out of each wall so far (:meth:`push_out`)
+        self.put_back = np.zeros(len(self.walls), dtype=np.int64)
 
     def __len__(self) -> int:
         return len(self.walls)
@@ -237,8 +239,8 @@ class WallSet:
                                & (comp == 0))
             rows.append(u)
             labels.append(np.full(len(u), 2 * len(self.walls)))
-        self._rows = (np.concatenate(rows).astype(np.int64),
-                      np.concatenate(labels).astype(np.int64))
+        self._rows = (np.concatenate([np.zeros(0, dtype=np.int64)] + rows).astype(np.int64),
+                      np.concatenate([np.zeros(0, dtype=np.int64)] + labels).astype(np.int64))
 
     # ------------------------------------------------------------ markers
     def remove_seeded(self, markers) -> int:
@@ -257,7 +259,7 @@ class WallSet:
         the velocity's normal component vanishes on the faces, so only the O(Δt³) error of
         the integration crosses one.  Returns how many were moved."""
         moved = 0
-        for w in self.walls:
+        for k, w in enumerate(self.walls):
             inside = ((after[:, 0] > w.x_up) & (after[:, 0] < w.x_down)
                       & (after[:, 1] < w.z_top))
             if not inside.any():
@@ -269,6 +271,7 @@ class WallSet:
             after[down, 0] = w.x_down * (1 + FACE_OFFSET)
             after[over, 1] = w.z_top * (1 + FACE_OFFSET)
             moved += int(inside.sum())
+            self.put_back[k] += int(inside.sum())
         return moved
 
     def overtopped(self, positions: np.ndarray, t: float) -> str | None:
@@ -342,6 +345,8 @@ class WallSet:
                 item["force_tangential_N_per_m"] = num(self.force[k, 1])
             item["peak_force_normal_N_per_m"] = num(self.peak[k])
             item["peak_time_s"] = num(self.peak_time[k])
+            if name != "end_wall":
+                item["markers_put_back"] = int(self.put_back[k])
             out.append(item)
         return out
 
@@ -357,12 +362,13 @@ class WallSet:
     def state(self) -> dict:
         """The forces and peaks (for a checkpoint)."""
         return {"force": self.force.copy(), "peak": self.peak.copy(),
-                "peak_time": self.peak_time.copy()}
+                "peak_time": self.peak_time.copy(), "put_back": self.put_back.copy()}
 
     def load_state(self, state: dict) -> None:
         self.force = np.array(state["force"], dtype=float).reshape(self.force.shape)
         self.peak = np.array(state["peak"], dtype=float).reshape(self.peak.shape)
         self.peak_time = np.array(state["peak_time"], dtype=float).reshape(self.peak.shape)
+        self.put_back = np.array(state["put_back"], dtype=np.int64).reshape(self.put_back.shape)
 
 
 def make_walls(case, grid) -> WallSet | None:
