@@ -407,3 +407,32 @@ def test_an_empty_walls_section_changes_nothing_but_the_summary(tmp_path):
             (tmp_path / "empty" / name).read_bytes(), name
     assert read_csv(tmp_path / "none" / "timeseries.csv").keys() == set(
         TIMESERIES_COLUMNS + ("x_front", "h_max", "kinetic_energy"))
+
+
+def test_a_graded_mesh_holds_the_pool_with_the_same_force():
+    """x graded beyond the wall (x_ratios 1.5 after x = 0.12 m, the wall's face on the break):
+    the box kernel depth and the height function are mirrored at the faces as on the uniform
+    grid, and the force is ρ g h²/2 to round-off."""
+    sim = build(_case(POOL, **{"mesh.nx": 12, "mesh.x_breaks": [0.12], "mesh.x_cells": [6, 6],
+                               "mesh.x_ratios": [1.0, 1.5]}))
+    run_simulation(sim)
+    assert sim.walls.walls[0].i0 == 6 and sim.disc.graded
+    assert _velocity_max(sim) < 1e-12
+    assert abs(sim.walls.force[0, 0] / _hydrostatic(0.0437) - 1) < 1e-12
+
+
+def test_a_chute_runs_into_a_wall():
+    """The paper's coarse chute with a wall of the domain's height at x = 0.1 m (column 5):
+    the silo's stream reaches it within 0.25 s, pushes it down-slope, and no marker is ever
+    inside it."""
+    case = load_case(ROOT / "cases" / "paper" / "coulomb-d25-coarse.toml",
+                     ["walls.positions=[0.1]", "walls.heights=[0.25]", "time.end=0.25"])
+    sim = build(case)
+    wall = sim.walls.walls[0]
+    inside = []
+    loop = simulation_loop(sim)
+    loop.add_callback("inside", lambda s: inside.append(_inside(s, wall)))
+    loop.run()
+    assert max(inside) == 0
+    assert sim.walls.force[0, 0] > 0 and sim.walls.peak[0] > 0
+    assert not sim.walls.end_wall                       # a chute has an outflow at x = L
