@@ -365,3 +365,34 @@ def test_a_curved_bed_run_is_written_and_drawn_in_the_physical_plane(tmp_path):
     assert np.ptp(height) < 0.1 and abs(height.mean() - (0.25 - 1.5 * (1 - math.cos(
         math.pi / 6)))) < 0.02, height
     plt.close(fig)
+
+
+@pytest.mark.parametrize("depth_in_cells", [0.35, 2.6])
+def test_the_bed_terms_on_a_rotated_straight_part_are_those_of_the_straight_bed(depth_in_cells):
+    """A bed that bends at once from 40° to 0° (R = 0.07 m, arc length 0.049 m) and then runs
+    straight is, beyond the arc, the horizontal bed turned by 40°: a layer of depth h with
+    the hydrostatic pressure g (h − n) there must have the bed terms of the straight
+    horizontal bed at every bed node, to round-off (the grids coincide up to the rotation).
+    With h = 0.35 cells every bed cell is a cut cell (their wet edges), with 2.6 cells the bed
+    row is whole: the normal force Σ_k ∫ N φ_k ds and the friction with c_F = 0.4."""
+    from femchute.cutcell import fluid_region
+    L, H, nx, nz = 0.6, 0.06, 60, 6
+    h = depth_in_cells * H / nz
+    straight = get_scheme(PAIR)(L, H, nx, nz)
+    bent = get_scheme(PAIR)(L, H, nx, nz, bed=BedCurve(40.0, [Bend(0.0, 0.07, 0.0)]))
+    arc_end = bent.bed_curve.arcs()[0][1]
+    out = []
+    for disc in (straight, bent):
+        region = fluid_region(np.full(nx, h), nx, nz, L / nx, H / nz, 0.01)
+        x = disc.interpolate(velocity=lambda s, n: (0.5 + 0 * s, 0 * s),
+                             pressure=lambda s, n: 9.81 * np.maximum(h - n, 0.0))
+        system = disc.assemble(region, x, x, 1e-3, (0.0, -9.81), lambda d: 0.01 + 0 * d,
+                               friction_of=lambda xq, ub: np.full_like(xq, 0.4))
+        out.append((system.normal_force @ x, system.friction @ x))
+    bed_u = straight.bed_dofs(component=0)
+    s_nodes = straight.velocity_dof_locations()[0, bed_u]
+    beyond = bed_u[s_nodes > arc_end + 2 * L / nx]
+    scale = 9.81 * h * L / nx
+    for k in (0, 1):
+        assert np.abs(out[1][k][beyond] - out[0][k][beyond]).max() < 1e-12 * scale
+    assert np.abs(out[0][0][beyond]).min() > 0.1 * scale          # the terms are there

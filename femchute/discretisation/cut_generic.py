@@ -128,14 +128,25 @@ def _stretch(disc, elems, cells, xg):
 
 def _bed_tangents(disc, elems, cells, xg):
     """(t (2, m, nq), stretch (m, nq)) on the bed edges of a curved bed's grid: the unit
-    tangent ∂X/∂ξ/|∂X/∂ξ| of the mapped mesh at the grid points xg and the length ratio
-    |∂X/∂ξ|/Δs (on a straight bed t = (1, 0) and the ratio 1)."""
+    tangent ∂X/∂s/|∂X/∂s| of the mapped mesh at the grid points xg and the length ratio
+    |∂X/∂s| (physical length per unit arc length of the grid; on a straight bed t = (1, 0)
+    and the ratio 1).  ∂X/∂s = DF A⁻¹ e_s, A the affine map from the reference element to
+    the grid cell (its first reference axis need not be the cell's s axis)."""
     X = reference_points(disc, elems, xg)
     DF = np.asarray(disc.velocity_basis.mapping.DF(X, tind=elems))         # (2, 2, m, nq)
-    d_xi = DF[:, 0]
-    norm = np.linalg.norm(d_xi, axis=0)
-    hx, _ = disc.cell_sizes(cells)
-    return d_xi / norm, norm / hx[:, None]
+    d_ref = np.linalg.inv(_logical_affine(disc, elems))[:, :, 0]           # (m, 2): A⁻¹ e_s
+    d_s = np.einsum("ijmq,mj->imq", DF, d_ref)
+    norm = np.linalg.norm(d_s, axis=0)
+    return d_s / norm, norm
+
+
+def _logical_affine(disc, elems):
+    """(m, 2, 2) the affine map A of the mesh elements ``elems`` from the reference element to
+    the grid cell, as :func:`reference_points` uses it."""
+    mesh = disc.logical_mesh
+    p = mesh.p[:, mesh.t[:, elems]]
+    second = 2 if mesh.t.shape[0] == 3 else 3
+    return np.stack([p[:, 1] - p[:, 0], p[:, second] - p[:, 0]], axis=1).transpose(2, 0, 1)
 
 
 def _rows(a, b):
