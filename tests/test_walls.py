@@ -387,14 +387,27 @@ REFERENCE = ROOT / "tests" / "data" / "no-walls"
                          ids=lambda p: p.stem)
 def test_a_case_without_walls_writes_the_tables_of_before(tmp_path, path):
     """The tables of two short runs (a release whose markers move through cut cells, the
-    paper's chute) are byte-identical to those femchute wrote before walls existed
-    (tests/data/no-walls: main at 4f3221a, time.end = 0.02, output.every = 0.01)."""
+    paper's chute) are those femchute wrote before walls existed (tests/data/no-walls: main
+    at 4f3221a, time.end = 0.02, output.every = 0.01): the same columns and rows, every
+    value equal to 1e-12 of its column's largest.  Not byte for byte: the last digit of a
+    sum over the markers (the kinetic energy) or of a velocity zero up to round-off depends on
+    the BLAS threads of the machine (byte-identical with OMP_NUM_THREADS=1, apart in the last
+    digits with two threads), which is not a change of the
+    code; the byte-identity check of a change runs on one machine."""
     case = load_case(path, ["time.end=0.02", "output.every=0.01", "output.fields=false"])
     assert case.walls is None
     run_case(case, tmp_path / "run")
     for name in TABLES:
-        assert (tmp_path / "run" / name).read_bytes() == \
-            (REFERENCE / path.stem / name).read_bytes(), name
+        new = (tmp_path / "run" / name).read_text().splitlines()
+        old = (REFERENCE / path.stem / name).read_text().splitlines()
+        assert new[0] == old[0] and len(new) == len(old), name
+        if len(new) == 1:                                         # a header only
+            continue
+        a = np.genfromtxt(new[1:], delimiter=",")
+        b = np.genfromtxt(old[1:], delimiter=",")
+        scale = np.max(np.nan_to_num(np.abs(b)), axis=0)          # per column
+        assert np.array_equal(np.isnan(a), np.isnan(b)), name
+        assert np.all(np.nan_to_num(np.abs(a - b)) <= 1e-12 * scale), name
 
 
 def test_an_empty_walls_section_changes_nothing_but_the_summary(tmp_path):

@@ -62,6 +62,27 @@ def centre_of_mass(bed, s, h):
     return float(np.sum(area * xi) / np.sum(area)), float(np.sum(area * eta) / np.sum(area))
 
 
+def dead_zone(run_dir: Path, threshold: float = 0.01, time_hat=None) -> dict:
+    """The material that has (almost) stopped at an output time (default the last): the
+    cells holding material whose mean speed is below ``threshold`` (m/s), their area (m²,
+    logical cells times the map's stretch 1 − κ n at their centres) and the arc-length range
+    of their columns (m)."""
+    from femchute.plots import Run
+    r = Run(run_dir)
+    bed = bed_curve_of(r.case.geometry)
+    t, X, Z, F, fluid = r.field(time_hat)
+    speed = np.hypot(F["u"], F["w"])
+    cell_speed = 0.25 * (speed[:-1, :-1] + speed[1:, :-1] + speed[:-1, 1:] + speed[1:, 1:])
+    Xc = 0.25 * (X[:-1, :-1] + X[1:, :-1] + X[:-1, 1:] + X[1:, 1:])
+    Zc = 0.25 * (Z[:-1, :-1] + Z[1:, :-1] + Z[:-1, 1:] + Z[1:, 1:])
+    area = np.diff(X[:, 0])[:, None] * np.diff(Z[0])[None, :] * bed.metric(Xc, Zc)
+    dead = fluid & (cell_speed < threshold)
+    s_dead = Xc[dead]
+    return dict(t=float(t), threshold=threshold, area=float(area[dead].sum()),
+                material_area=float(area[fluid].sum()),
+                s_range=(float(s_dead.min()), float(s_dead.max())) if dead.any() else None)
+
+
 def analyse(run_dir: Path) -> dict:
     """Travel angle of the run's centre of mass (first and last profiles) and the block's."""
     run = RunDirectory(run_dir)
@@ -98,6 +119,9 @@ def main(argv=None) -> int:
     for key in ("block", "block_no_centripetal"):
         b = r[key]
         print(f"{key}: stops at s = {b['s_stop']:.4f} m, tan alpha = {b['tan_alpha']:.4f}")
+    d = dead_zone(args.run_dir)
+    print(f"material slower than {d['threshold']} m/s at t = {d['t']:.2f} s: {d['area']:.4g} "
+          f"of {d['material_area']:.4g} m^2, columns s = {d['s_range']}")
     return 0
 
 
