@@ -702,8 +702,9 @@ class RunDirectory:
 
     def _table(self, name: str) -> dict[str, np.ndarray]:
         """A table (:func:`read_csv`); a :class:`RunDirectoryError` when it has no ``t``
-        column, or when the run finished (summary.json) and the table does not reach its
-        ``t_end`` (cut short at a line: its last rows are missing)."""
+        column, or when the run finished (summary.json) and the table (but stations.csv,
+        whose rows stop when its stations are dry) does not reach its ``t_end`` (cut short at
+        a line: its last rows are missing)."""
         path = self.file(RUN_TABLES[name])
         data = read_csv(path)
         if "t" not in data:
@@ -713,7 +714,9 @@ class RunDirectory:
             raise RunDirectoryError(f"{path}: no rows below its header, its finished run "
                                     f"ends at t_end = {t_end:.6g} s (summary.json): the table "
                                     "was cut short")
-        if t_end is not None and len(data["t"]) and \
+        # stations.csv has rows only while a station holds material, so it may end before
+        # t_end (a release that came to rest off its stations): not checked
+        if t_end is not None and len(data["t"]) and name != "stations" and \
                 abs(data["t"][-1] - t_end) > 1e-9 * max(1.0, abs(t_end)):
             raise RunDirectoryError(f"{path}: ends at t = {data['t'][-1]:.6g} s, its finished "
                                     f"run at t_end = {t_end:.6g} s (summary.json): the table "
