@@ -671,16 +671,12 @@ def _check_consistency(case: Case) -> None:
 
 def _check_walls(case: Case) -> None:
     """[walls]: for chutes and releases; the faces on grid lines, inside the domain, apart
-    (:func:`femchute.walls.resolve_walls`); a release's initial material not above a wall it
-    reaches (it would overtop at t = 0)."""
+    (:func:`femchute.walls.resolve_walls`), on a straight segment of a curved bed; a
+    release's initial material not above a wall it reaches (it would overtop at t = 0)."""
     if case.kind == "layer":
         raise CaseError("[walls] is for kind = 'chute' and kind = 'release', not kind = "
                         "'layer' (an x-periodic layer of fixed depth has no free surface to "
                         "pile against a wall)")
-    if case.geometry.bend_starts:
-        raise CaseError("[walls] on a curved bed (geometry.bend_starts) is not supported: the "
-                        "walls' faces, the kernel depth mirrored at them and their force are "
-                        "written and checked for a straight bed only")
     import numpy as np
 
     from .grading import mesh_lines
@@ -690,6 +686,19 @@ def _check_walls(case: Case) -> None:
     xs = np.linspace(0.0, g.length, m.nx + 1) if xs is None else xs
     zs = np.linspace(0.0, g.height, m.nz + 1) if zs is None else zs
     walls = resolve_walls(case.walls, xs, zs)
+    if g.bend_starts:   # on a curved bed: on a straight segment (one local frame, the force's)
+        from .bed_geometry import bed_curve_of
+        try:
+            arcs = bed_curve_of(g).arcs()
+        except ValueError:
+            arcs = []                       # the bend keys' own check names the error
+        for w in walls:
+            for s0, s1, _ in arcs:
+                if w.x_up < s1 and w.x_down > s0:
+                    raise CaseError(f"walls.positions = {_toml_value(case.walls.positions)}: "
+                                    f"wall {w.number} (s = {w.x_up:.6g}..{w.x_down:.6g} m) "
+                                    f"stands on the bend s = {s0:.6g}..{s1:.6g} m; on a curved "
+                                    "bed a wall must stand on a straight segment")
     if case.kind == "release" and case.initial.depth is not None:
         ini = case.initial
         reach = ini.width if ini.shape == "column" else g.length

@@ -396,3 +396,32 @@ def test_the_bed_terms_on_a_rotated_straight_part_are_those_of_the_straight_bed(
     for k in (0, 1):
         assert np.abs(out[1][k][beyond] - out[0][k][beyond]).max() < 1e-12 * scale
     assert np.abs(out[0][0][beyond]).min() > 0.1 * scale          # the terms are there
+
+
+def test_the_force_on_walls_on_the_run_out_of_a_curved_bed_is_hydrostatic(tmp_path):
+    """A pool at rest on the horizontal run-out of a bed bending from 30° (R = 0.5 m): its
+    depth there is uniform, h = 0.1 m (5 cells), and the run-out is a straight segment whose
+    local frame is the physical one, so the end wall at s = L carries ρ g h²/2 and a wall
+    standing in the pool (material on both sides) none.  Measured after 0.05 s on 50 × 10
+    and 100 × 20: the end wall's force is ρ g h²/2 to 9e-16 and 2e-15 relative (the pressure
+    on its face is the exact hydrostatic one: the surface there is flat and on a grid line),
+    the inner wall's net force 5.9e-6 and 6.7e-6 of it (the residual motion of the pool in
+    the bend, rms ~1e-3 √(g h)).  Bounds: 1e-9 and 1e-4 of ρ g h²/2."""
+    from femchute.cases import load_case
+    from femchute.simulation import build
+    case = load_case("cases/verification/curved-basin-pool.toml", [
+        "geometry.length=1.0", "geometry.height=0.2", "geometry.bend_starts=[0.2]",
+        "geometry.bend_radii=[0.5]", "geometry.bend_inclinations_deg=[0.0]",
+        "initial.depth=0.1", "mesh.nx=50", "mesh.nz=10", "time.end=0.05",
+        "output.stations=[0.9]", "walls.positions=[0.8]", "walls.heights=[0.16]"])
+    sim = build(case)
+    t = 0.0
+    while t < case.time.end - 1e-12:
+        dt = min(sim.stable_dt(), case.time.end - t)
+        sim.advance(dt)
+        t += dt
+    rho, g, h = case.material.density, case.geometry.gravity, 0.1
+    row = sim.walls.series_values()
+    hydro = rho * g * h ** 2 / 2
+    assert row["end_wall_force_normal_N_per_m"] == pytest.approx(hydro, rel=1e-9)
+    assert abs(row["wall1_force_normal_N_per_m"]) < 1e-4 * hydro

@@ -338,9 +338,9 @@ def test_walls_are_not_for_layers_nor_for_the_fd_reference():
                       ["walls.positions=[0.6]", "walls.heights=[0.25]"])
     with pytest.raises(CaseError, match=r"\[walls\]: the FD reference"):
         check_supported(chute)
-    with pytest.raises(CaseError, match=r"\[walls\] on a curved bed"):
+    with pytest.raises(CaseError, match=r"stands on the bend .* straight segment"):
         load_case(ROOT / "cases" / "curved" / "release-runout.toml",
-                  ["walls.positions=[0.5]", "walls.heights=[0.05]"])
+                  ["walls.positions=[1.2]", "walls.heights=[0.075]"])
 
 
 def test_a_layer_release_is_split_by_the_wall():

@@ -107,9 +107,30 @@ def analyse(run_dir: Path) -> dict:
     return out
 
 
+def wall_force_figure(run_dir: Path, out: Path) -> Path:
+    """The force per metre width on each wall of a run over time (timeseries.csv): normal
+    (along the bed) and tangential (normal to it), N/m."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    ts = RunDirectory(run_dir).timeseries
+    cols = [c for c in ts if c.startswith("wall") and c.endswith("_N_per_m")]
+    fig, ax = plt.subplots(figsize=(6.5, 3.0), layout="constrained")
+    for c in cols:
+        ax.plot(ts["t"], ts[c], label=c.replace("_N_per_m", "").replace("_", " "))
+    ax.set(xlabel="t (s)", ylabel="force (N/m)", title=f"{run_dir.name}: force on the wall")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir", type=Path)
+    ap.add_argument("--wall-figure", type=Path, default=None,
+                    help="write the force on the run's walls over time to this PNG")
     args = ap.parse_args(argv)
     r = analyse(args.run_dir)
     print(f"tan delta = {r['tan_delta']:.4f}")
@@ -122,6 +143,8 @@ def main(argv=None) -> int:
     d = dead_zone(args.run_dir)
     print(f"material slower than {d['threshold']} m/s at t = {d['t']:.2f} s: {d['area']:.4g} "
           f"of {d['material_area']:.4g} m^2, columns s = {d['s_range']}")
+    if args.wall_figure is not None:
+        print(f"wrote {wall_force_figure(args.run_dir, args.wall_figure)}")
     return 0
 
 
