@@ -41,11 +41,9 @@ def reference_points(disc, elems, xg):
     grid are rectangles, whose bilinear map is affine); points may lie outside the element
     (its polynomials are then extended), unlike scikit-fem's clipped Newton ``invF``."""
     mesh = disc.logical_mesh        # the grid's cells (mapped by the mesh on a curved bed)
-    p = mesh.p[:, mesh.t[:, elems]]                                   # (2, nv, m)
-    second = 2 if mesh.t.shape[0] == 3 else 3       # reference (0, 1): vertex 2 (tri), 3 (quad)
-    A = np.stack([p[:, 1] - p[:, 0], p[:, second] - p[:, 0]], axis=1)  # (2, 2, m)
-    inv = np.linalg.inv(A.transpose(2, 0, 1))                          # (m, 2, 2)
-    return np.einsum("mij,jmq->imq", inv, xg - p[:, 0][:, :, None])
+    inv = np.linalg.inv(_logical_affine(disc, elems))                  # (m, 2, 2)
+    origin = mesh.p[:, mesh.t[0, elems]]                               # (2, m)
+    return np.einsum("mij,jmq->imq", inv, xg - origin[:, :, None])
 
 
 def basis_at(disc, elems, xg):
@@ -142,9 +140,11 @@ def _bed_tangents(disc, elems, cells, xg):
 
 def _logical_affine(disc, elems):
     """(m, 2, 2) the affine map A of the mesh elements ``elems`` from the reference element to
-    the grid cell, as :func:`reference_points` uses it."""
+    the grid cell (triangles; the quads of the grid are rectangles, whose bilinear map is
+    affine): its columns are the edges from vertex 0 to the reference (1, 0) and (0, 1)
+    vertices, 1 and 2 (triangle) or 1 and 3 (quad)."""
     mesh = disc.logical_mesh
-    p = mesh.p[:, mesh.t[:, elems]]
+    p = mesh.p[:, mesh.t[:, elems]]                                   # (2, nv, m)
     second = 2 if mesh.t.shape[0] == 3 else 3
     return np.stack([p[:, 1] - p[:, 0], p[:, second] - p[:, 0]], axis=1).transpose(2, 0, 1)
 
