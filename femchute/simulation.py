@@ -84,7 +84,8 @@ class Simulation:
         self.linear_solver = LinearSolver(self.solver)
         periodic = self.kind == "layer" or (self.kind == "release" and g.sides == "periodic")
         xs, zs = mesh_lines(case)                 # None, None: uniform
-        curved = {} if bed_curve_of(g).straight else {"bed": bed_curve_of(g)}
+        bed_curve = bed_curve_of(g)
+        curved = {} if bed_curve.straight else {"bed": bed_curve}
         if xs is None and zs is None:
             self.disc = scheme_cls(g.length, g.height, mesh.nx, mesh.nz, periodic_x=periodic,
                                    **curved)
@@ -160,10 +161,10 @@ class Simulation:
             return x
         centres = self.grid.column_centres()
         g = self.case.geometry.gravity
-        bed = bed_curve_of(self.case.geometry)
+        bed = self.disc.bed_curve
 
         def hydrostatic(X, Z):          # g cos ζ(s) on a curved bed (X = s, Z = n)
-            g_cos = g * (math.cos(self.zeta) if bed.straight
+            g_cos = g * (math.cos(self.zeta) if bed is None
                          else np.cos(np.radians(bed.inclination_deg_at(X))))
             return g_cos * np.maximum(np.interp(X, centres, depth) - Z, 0.0)
         n_vel = self.disc.n_velocity

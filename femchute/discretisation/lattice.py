@@ -504,6 +504,12 @@ def _nearest(sorted_values, x):
     return np.where(left, k - 1, k).astype(np.int64)
 
 
+def _cell_lattice(i, j):
+    """(I, J) (3, 3, n) indices into the Q2 node lattice of the nine nodes of cells (i, j)."""
+    return (2 * i[None, None, :] + np.arange(3)[:, None, None],
+            2 * j[None, None, :] + np.arange(3)[None, :, None])
+
+
 def lagrange2(s):
     """(3, ...) the 1-D quadratic Lagrange basis on [0, 1] with nodes 0, 1/2, 1 at s."""
     return np.stack([2.0 * (s - 0.5) * (s - 1.0), -4.0 * s * (s - 1.0), 2.0 * s * (s - 0.5)])
@@ -542,19 +548,15 @@ class Q2Lattice(StructuredLattice):
 
     def _q2_values(self, x, comp, i, j):
         """(3, 3, n) nodal values of velocity component ``comp`` in cells (i, j)."""
-        Ia = 2 * i[None, None, :] + np.arange(3)[:, None, None]
-        Jb = 2 * j[None, None, :] + np.arange(3)[None, :, None]
-        return x[2 * self.velocity_nodes[Ia, Jb] + comp]
+        return x[2 * self.velocity_nodes[_cell_lattice(i, j)] + comp]
 
     def velocity_at(self, x, points) -> np.ndarray:
         """(n, 2) velocity (u, w) (m/s) at points (n, 2); points outside are clamped to the
         nearest cell (the polynomial of that cell is evaluated)."""
         i, j, s, t = self.locate(points)
         out = self._cell_velocity(self.rotation @ x if self.mapped else x, i, j, s, t)
-        if self.mapped:         # Cartesian -> (u_s, u_n) at the points
-            c, sn = self._frame(points)
-            out = np.stack([c * out[:, 0] + sn * out[:, 1], -sn * out[:, 0] + c * out[:, 1]],
-                           axis=1)
+        if self.mapped:         # Cartesian -> (u_s, u_n) at the points: Qᵀ u
+            out = np.einsum("nba,nb->na", self._local_frame(points), out)
         return out
 
     def _cell_velocity(self, x, i, j, s, t):
@@ -576,9 +578,7 @@ class Q2Lattice(StructuredLattice):
         if not self.mapped:
             return velocity
         i, j, s, t = self.locate(points)
-        c, sn = self._frame(points)
-        u = np.stack([c * velocity[:, 0] - sn * velocity[:, 1],
-                      sn * velocity[:, 0] + c * velocity[:, 1]], axis=1)
+        u = np.einsum("nab,nb->na", self._local_frame(points), velocity)      # Cartesian
         rate = np.einsum("nab,nb->na", self._inverse_jacobian(i, j, s, t), u)
         return rate * np.stack([self.hx[i], self.hz[j]], axis=1)
 
@@ -593,14 +593,14 @@ class Q2Lattice(StructuredLattice):
 
     def _cell_nodes(self, i, j):
         """(3, 3, n, 2) the mapped Q2 nodes X(s, n) of cells (i, j) (curved bed)."""
-        Ia = 2 * i[None, None, :] + np.arange(3)[:, None, None]
-        Jb = 2 * j[None, None, :] + np.arange(3)[None, :, None]
-        return self._mapped_nodes[Ia, Jb]
+        return self._mapped_nodes[_cell_lattice(i, j)]
 
-    def _frame(self, points):
-        """cos θ, sin θ of the bed angle θ(s) at the grid points (n, 2) of a curved bed."""
+    def _local_frame(self, points):
+        """(n, 2, 2) Q = [T N] of the bed angle θ(s) at the grid points (n, 2) of a curved
+        bed: Cartesian = Q local, local = Qᵀ Cartesian."""
         theta = self.bed_curve.angle(np.asarray(points, dtype=float)[:, 0])
-        return np.cos(theta), np.sin(theta)
+        c, sn = np.cos(theta), np.sin(theta)
+        return np.stack([np.stack([c, -sn], axis=1), np.stack([sn, c], axis=1)], axis=1)
 
     def _inverse_jacobian(self, i, j, s, t):
         """(n, 2, 2) ∂(ξ, η)/∂X of the mapped (biquadratic) cells (i, j) at local coordinates
@@ -614,9 +614,10 @@ class Q2Lattice(StructuredLattice):
         """(n, 2, 2) velocity gradient, [:, a, b] = ∂u_a/∂x_b (1/s), x_b in (x, z)."""
         i, j, s, t = self.locate(points)
         ls, lt = lagrange2(s), lagrange2(t)
-        if self.mapped:
-            return self._mapped_gradient_at(x, points, i, j, s, t, ls, lt)
-        if self.graded:
+        if self.mapped:         # derivatives in (ξ, η) of the Cartesian field R x
+            x = self.rotation @ x
+            ds, dt_ = lagrange2_d(s), lagrange2_d(t)
+        elif self.graded:
             ds, dt_ = lagrange2_d(s) / self.hx[i], lagrange2_d(t) / self.hz[j]
         else:
             ds, dt_ = lagrange2_d(s) / self.dx, lagrange2_d(t) / self.dz
@@ -625,19 +626,8 @@ class Q2Lattice(StructuredLattice):
             vals = self._q2_values(x, comp, i, j)
             out[:, comp, 0] = np.einsum("abn,an,bn->n", vals, ds, lt)
             out[:, comp, 1] = np.einsum("abn,an,bn->n", vals, ls, dt_)
+        if self.mapped:         # ∇_X u = (∂u/∂(ξ, η)) J⁻¹, in the points' frame: Qᵀ ∇_X u Q
+            G = np.einsum("nab,nbc->nac", out, self._inverse_jacobian(i, j, s, t))
+            Q = self._local_frame(points)
+            return np.einsum("nba,nbc,ncd->nad", Q, G, Q)
         return out
-
-    def _mapped_gradient_at(self, x, points, i, j, s, t, ls, lt):
-        """:meth:`gradient_at` on a curved bed: ∇_X u = (∂u/∂(ξ, η)) J⁻¹ of the Cartesian
-        field R x, in the local frame (T, N) of the points: Qᵀ ∇_X u Q."""
-        xc = self.rotation @ x
-        G = np.empty((len(i), 2, 2))
-        ds, dt_ = lagrange2_d(s), lagrange2_d(t)
-        for comp in (0, 1):
-            vals = self._q2_values(xc, comp, i, j)
-            G[:, comp, 0] = np.einsum("abn,an,bn->n", vals, ds, lt)
-            G[:, comp, 1] = np.einsum("abn,an,bn->n", vals, ls, dt_)
-        G = np.einsum("nab,nbc->nac", G, self._inverse_jacobian(i, j, s, t))
-        c, sn = self._frame(points)
-        Q = np.stack([np.stack([c, -sn], axis=1), np.stack([sn, c], axis=1)], axis=1)
-        return np.einsum("nba,nbc,ncd->nad", Q, G, Q)
