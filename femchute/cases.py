@@ -335,6 +335,14 @@ class Time:
                         "kinds)", check=POS)
     dt_min: float = key(1e-7, unit="s", doc="a step below this stops the run as failed",
                         check=POS)
+    marker_substeps: bool = key(True, doc="graded meshes: the flow's time step keeps the "
+                                "Courant bound cfl of the mean cell (length/nx, "
+                                "height/nz), the markers move through it in substeps that "
+                                "keep it in their own cells (so a graded mesh takes the "
+                                "steps of the uniform mesh of its cell count); false: the "
+                                "time step keeps it in the smallest cell a marker is in "
+                                "(docs/theory-fem.md, \"Graded meshes\"); no effect on a "
+                                "uniform mesh")
     scheme: str = key("backward-euler", doc="time stepper (see `femchute schemes`)",
                       choices=TIME_STEPPERS)
     picard_iterations: int = key(1, doc="Picard sweeps per step for nu_eff and convection "

@@ -5,8 +5,8 @@ The estimate (an order of magnitude, not a promise):
 
 * cells = nx nz; unknowns = 2 (2 nx + 1)(2 nz + 1) + (nx + 1)(nz + 1) (Taylor–Hood Q2–Q1:
   two velocity components on the Q2 nodes, the pressure on the vertices);
-* Δt = min(time.dt_max, time.cfl Δx / U), Δx = length/nx (on a graded mesh the smallest
-  column width), with U the inflow's mean velocity
+* Δt = min(time.dt_max, time.cfl Δx / U), Δx = length/nx (on a graded mesh with
+  ``time.marker_substeps = false`` the smallest column width), with U the inflow's mean velocity
   (chutes) or max(|initial.velocity|, √(g h)) (layers and releases, h = initial.depth, else
   geometry.height: the speed the material reaches in about its own time scale);
   steps = max(end/Δt, outputs − 1);
@@ -97,7 +97,7 @@ def estimate(case) -> Estimate:
     dx = case.geometry.length / m.nx
     from .grading import mesh_lines
     xs, _ = mesh_lines(case)
-    if xs is not None:                      # graded: the Courant bound of the smallest column
+    if xs is not None and not t.marker_substeps:    # the bound of the smallest column
         dx = float(min(b - a for a, b in zip(xs[:-1], xs[1:])))
     dt = min(t.dt_max, t.cfl * dx / u) if u > 0 else t.dt_max
     outputs = output_count(t.end, case.output.every)

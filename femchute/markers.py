@@ -347,6 +347,56 @@ class MarkerSet:
         new[new[:, 0] < 0.0, 0] = BED_OFFSET
         self.positions = new
 
+    #: substeps one marker may take in one :meth:`advect_in_substeps` before it gives up
+    MAX_SUBSTEPS = 10_000
+
+    def advect_in_substeps(self, velocity_at: VelocityField, dt: float, grid: OverlayGrid,
+                           courant: float) -> int:
+        """Move the markers through dt (s) in RK2 substeps of each marker's own Courant
+        bound; returns the largest number of substeps a marker took.
+
+        A marker at x in cell (i, j) with k₁ = u(x) takes the substep
+        h = min(τ, courant / max(|k₁ₓ|/Δx_i, |k₁_z|/Δz_j)) of its remaining time τ, by the
+        midpoint rule of :meth:`advect` (x* = x + h/2 k₁, x ← x + h u(x*)), until τ = 0.  The
+        velocity field is the step's, frozen: the substeps integrate the same ODE dx/dt =
+        u(x) as one step of dt, more finely where the cells are small, so no marker crosses
+        more than ``courant`` of its cell per substep on a graded grid, whatever dt the flow
+        took (docs/theory-fem.md, "Graded meshes").  A marker whose whole step keeps to the
+        bound takes one substep, the arithmetic of :meth:`advect`.  The bed and inlet
+        projection of :meth:`advect` is applied after every substep."""
+        if self.n == 0 or dt == 0:
+            return 0
+        k1 = _velocity(velocity_at, self.positions)
+        x = self.positions.copy()
+        left = np.full(self.n, float(dt))
+        active = np.arange(self.n)
+        substeps = 0
+        while active.size:
+            substeps += 1
+            if substeps > self.MAX_SUBSTEPS:
+                raise RuntimeError(f"a marker took more than {self.MAX_SUBSTEPS} substeps of "
+                                   f"its Courant bound in a step of {dt:.3g} s")
+            p = x[active]
+            i, j = grid.locate(p)
+            rate = np.maximum(np.abs(k1[:, 0]) / grid.widths[i],
+                              np.abs(k1[:, 1]) / grid.heights[j])
+            tau = left[active]
+            last = rate * tau <= courant
+            h = np.where(last, tau, courant / np.where(last, 1.0, rate))
+            xm = p + (0.5 * h)[:, None] * k1
+            np.clip(xm[:, 0], 0.0, grid.length, out=xm[:, 0])
+            np.clip(xm[:, 1], 0.0, grid.height, out=xm[:, 1])
+            new = p + h[:, None] * _velocity(velocity_at, xm)
+            new[new[:, 1] < 0.0, 1] = BED_OFFSET
+            new[new[:, 0] < 0.0, 0] = BED_OFFSET
+            x[active] = new
+            left[active] = np.where(last, 0.0, tau - h)
+            active = active[~last]
+            if active.size:
+                k1 = _velocity(velocity_at, x[active])
+        self.positions = x
+        return substeps
+
     def remove(self, mask) -> int:
         """Remove the markers where ``mask`` (n,) is true; return how many."""
         mask = np.asarray(mask, dtype=bool)

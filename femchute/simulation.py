@@ -102,6 +102,11 @@ class Simulation:
         self.surface = make_surface(case, self.grid)
         if self.disc.mapped:
             self.surface.marker_rate = self.disc.marker_rate
+        #: graded grid with time.marker_substeps: the flow's Δt keeps the Courant bound of
+        #: the mean cell (L/nx, H/nz) and the markers substep in their own cells
+        self.marker_substeps = bool(self.grid.graded and case.time.marker_substeps)
+        if self.marker_substeps and self.surface.moves_material:
+            self.surface.substep_courant = case.time.cfl
         #: walls across the flow (femchute.walls.WallSet), None without [walls]
         self.walls = make_walls(case, self.grid)
         if self.walls is not None:
@@ -220,18 +225,25 @@ class Simulation:
         the motion the bound is for; elsewhere (a layer) over the velocity dofs.  The dofs
         of a cut cell's dry part hold the extrapolation of its polynomial from the fluid
         part (up to (1/φ)² times its values for a fluid fraction φ), which moves no
-        material: bounding Δt by them let one dry corner shrink Δt by 10⁴ in 50 steps."""
+        material: bounding Δt by them let one dry corner shrink Δt by 10⁴ in 50 steps.
+
+        On a graded grid dx and dz are the mean cell's, L/nx and H/nz, when the markers
+        substep (``time.marker_substeps``, MarkerSet.advect_in_substeps), else each
+        marker's own cell (:meth:`_graded_courant_rate`)."""
         n_vel = self.disc.n_velocity
         x = self.x if x is None else x
         if self.surface.moves_material:
             positions = self.surface.markers.positions
-            vel = (np.asarray(self.disc.marker_velocity_at(x, positions)) if len(positions)
+            vel = (np.asarray(self._marker_rate_at(x, positions)) if len(positions)
                    else np.zeros((0, 2)))
             u = max(np.abs(vel[:, 0]).max(initial=0.0), u_floor)
             w = np.abs(vel[:, 1]).max(initial=0.0)
         else:
             u = max(np.abs(x[0:n_vel:2]).max(initial=0.0), u_floor)
             w = np.abs(x[1:n_vel:2]).max(initial=0.0)
+        if self.marker_substeps:
+            g = self.grid
+            return max(u * g.nx / g.length, w * g.nz / g.height)
         if self.disc.graded:
             return self._graded_courant_rate(x, u_floor)
         return max(u / self.disc.dx, w / self.disc.dz)
@@ -243,7 +255,7 @@ class Simulation:
         n_vel, g = self.disc.n_velocity, self.grid
         if self.surface.moves_material:
             pts = self.surface.markers.positions
-            vel = (np.asarray(self.disc.marker_velocity_at(x, pts)) if len(pts)
+            vel = (np.asarray(self._marker_rate_at(x, pts)) if len(pts)
                    else np.zeros((0, 2)))
             i, j = g.locate(pts)
             hx, hz = g.widths[i], g.heights[j]
@@ -259,6 +271,24 @@ class Simulation:
         rate = max((np.abs(vel[:, 0]) / hx).max(initial=0.0),
                    (np.abs(vel[:, 1]) / hz).max(initial=0.0))
         return max(rate, u_floor / g.widths[0])
+
+    def _velocity_at(self, x, points) -> np.ndarray:
+        """disc.velocity_at(x, points) (m/s), remembered for the last ``(x, points)`` pair
+        (the same array objects) until the markers have moved: the Courant check after a
+        solve, the kinetic energy of a release and the first RK2 stage of the move all ask
+        for the new velocity at the markers before they move (one evaluation, not three)."""
+        memo = self._velocity_memo
+        if memo is not None and memo[0] is x and memo[1] is points:
+            return memo[2]
+        v = self.disc.velocity_at(x, points)
+        self._velocity_memo = (x, points, v)
+        return v
+
+    def _marker_rate_at(self, x, points) -> np.ndarray:
+        """disc.marker_velocity_at through :meth:`_velocity_at`."""
+        return self.disc.marker_rate(points, self._velocity_at(x, points))
+
+    _velocity_memo = None
 
     def advance(self, dt: float) -> None:
         """One time step of length dt (s):
@@ -276,7 +306,8 @@ class Simulation:
         if len(self.active_cells):
             dt = self._solve_step(dt)
         if np.isfinite(self.x).all():
-            self.surface.move(lambda pts: self.disc.velocity_at(self.x, pts), dt)
+            self.surface.move(lambda pts: self._velocity_at(self.x, pts), dt)
+        self._velocity_memo = None
         self.timings["markers"] = self.surface.wall_time
         self.t += dt
         self.steps += 1

@@ -167,6 +167,9 @@ class MarkerTrackedSurface(FreeSurface):
     #: walls across the flow (a femchute.walls.WallSet with walls, :meth:`attach_walls`),
     #: or None
     walls = None
+    #: the Courant number of the markers' substeps (MarkerSet.advect_in_substeps) on a
+    #: graded grid with ``time.marker_substeps``, set by the simulation; None: one RK2 step
+    substep_courant = None
 
     def attach_walls(self, walls) -> None:
         """Keep the material out of the walls of ``walls`` (a femchute.walls.WallSet): the
@@ -219,8 +222,12 @@ class MarkerTrackedSurface(FreeSurface):
         m, g = self.markers, self.grid
         before = m.positions.copy() if self.walls is not None else None
         pullback = self.marker_rate
-        m.advect(velocity_at if pullback is None else
-                 (lambda points: pullback(points, velocity_at(points))), dt, grid=g)
+        rate = (velocity_at if pullback is None else
+                (lambda points: pullback(points, velocity_at(points))))
+        if self.substep_courant is None:
+            m.advect(rate, dt, grid=g)
+        else:
+            m.advect_in_substeps(rate, dt, g, self.substep_courant)
         if self.walls is not None:
             self.walls.push_out(before, m.positions)
         out = 0

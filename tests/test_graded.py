@@ -243,6 +243,64 @@ def test_a_marker_crossing_a_grading_change_keeps_rk2_accuracy():
     assert abs(orders[-1] - 2.0) < 0.1, (errors, orders)
 
 
+def _graded_grid_times(k):
+    """:func:`_graded_grid` with every segment's cell count times k (the same grading)."""
+    from femchute.markers import OverlayGrid
+    xs = grid_lines(1.0, 8 * k, [0.3], [3 * k, 5 * k], [0.25, 3.0])
+    zs = grid_lines(0.25, 5 * k, None, None, [5.0])
+    return OverlayGrid(1.0, 0.25, 8 * k, 5 * k, xs=xs, zs=zs)
+
+
+def test_substeps_keep_each_marker_within_its_own_cells_courant_bound():
+    """A constant velocity U across a graded grid, one step of dt = 0.5 s (U dt = 24 times
+    the finest column): every substep h has h U/Δx_i <= cfl in the column the marker is in at
+    its start (h from the midpoint stage, x* − x = h/2 U), and the end position is x + U dt to
+    round-off (the midpoint rule is exact for a constant field, so the substeps must add up to
+    dt exactly, up to the sum's rounding)."""
+    from femchute.markers import MarkerSet
+    g, U, dt, cfl = _graded_grid_times(4), np.array([0.6, 0.0]), 0.5, 0.8
+    start = np.column_stack([np.linspace(0.005, 0.6, 40), np.full(40, 0.1)])
+    calls = []
+
+    def field(p):
+        calls.append(np.array(p, copy=True))
+        return np.tile(U, (len(p), 1))
+    m = MarkerSet(start, 1e-4)
+    substeps = m.advect_in_substeps(field, dt, g, cfl)
+    np.testing.assert_allclose(m.positions, start + U * dt, rtol=0, atol=1e-14)
+    assert U[0] * dt > 20 * g.widths.min()
+    ratios = []
+    # calls: k1 at the start, then per substep the midpoints, then k1 of those still moving
+    for p, xm in zip(calls[0::2], calls[1::2]):
+        h = 2 * (xm[:, 0] - p[:, 0]) / U[0]
+        i, _ = g.locate(p)
+        ratios.append(h * U[0] / g.widths[i])
+    assert len(ratios) == substeps > 1
+    assert max(r.max() for r in ratios) <= cfl * (1 + 1e-12)
+
+
+def test_substeps_keep_the_rk2_order_in_the_cell_size():
+    """The field of the test above, one step of T = 1.4 s in substeps at cfl = 0.5: the
+    substeps follow the cells, so the error against the exact path falls as the square of
+    the cell size when the same grading is refined (k = 1, 2, 4: measured orders 1.82, 1.94;
+    1.99 at k = 8): the order of the finer pair within 0.15 of 2 (an O(h) correction as in the
+    test above, about halving per level; a first-order integrator would give 1)."""
+    from femchute.markers import MarkerSet
+
+    def exact_field(p):
+        return np.column_stack([0.2 + p[:, 0] ** 2, 0.05 * (1 + p[:, 1])])
+    T, x0, z0 = 1.4, 0.05, 0.01
+    c = np.sqrt(0.2)
+    exact = np.array([c * np.tan(c * T + np.arctan(x0 / c)), (1 + z0) * np.exp(0.05 * T) - 1])
+    errors = []
+    for k in (1, 2, 4):
+        m = MarkerSet([[x0, z0]], 1.0)
+        m.advect_in_substeps(exact_field, T, _graded_grid_times(k), 0.5)
+        errors.append(np.max(np.abs(m.positions[0] - exact)))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert abs(orders[-1] - 2.0) < 0.15, (errors, orders)
+
+
 CASES = ROOT / "cases" / "release"
 G = 9.81
 #: x graded towards x = 0.07 from both sides, z towards the bed; the release depths are not
@@ -325,13 +383,17 @@ def test_converge_levels_refine_the_same_grading():
     np.testing.assert_allclose(zs2[::4], zs0, rtol=0, atol=1e-15)
 
 
-def test_check_estimates_the_step_of_the_smallest_column():
+def test_check_estimates_the_step_of_the_mean_or_the_smallest_column():
+    """With marker substeps (the default) a graded mesh takes the uniform mesh's step
+    cfl L/(nx U); without, the smallest column's cfl min Δx_i / U (U = 0.9 m/s, the inflow)."""
     from femchute.estimate import estimate
     uniform, graded = load_case(CHUTE), load_case(CHUTE, CHUTE_GRADING)
+    smallest = load_case(CHUTE, CHUTE_GRADING + ["time.marker_substeps=false"])
     xs, _ = mesh_lines(graded)
     assert graded.time.cfl * np.diff(xs).min() / 0.9 < graded.time.dt_max
-    assert estimate(graded).dt == pytest.approx(graded.time.cfl * np.diff(xs).min() / 0.9)
-    assert estimate(graded).steps > estimate(uniform).steps
+    assert estimate(smallest).dt == pytest.approx(graded.time.cfl * np.diff(xs).min() / 0.9)
+    assert estimate(smallest).steps > estimate(uniform).steps
+    assert estimate(graded).dt == estimate(uniform).dt
 
 
 def test_the_fd_reference_refuses_a_graded_mesh():
