@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["segment_lines", "grid_lines", "mesh_lines", "is_graded", "refine_cells"]
+__all__ = ["segment_lines", "grid_lines", "mesh_lines", "is_graded", "refine_cells", "LineIndex"]
 
 
 def segment_lines(a: float, b: float, n: int, ratio: float) -> np.ndarray:
@@ -70,3 +70,33 @@ def refine_cells(cells, n_old: int, n_new: int):
             out[idx] += step
         k += 1
     return out
+
+
+class LineIndex:
+    """The cell of each coordinate among sorted grid lines, in O(1) a point: what
+    ``np.searchsorted(lines, x, side="right") - 1`` gives (the last line at or below x: -1
+    below the first line, n at or beyond the last), by a table of buckets of half the
+    smallest cell.  A bucket meets at most two cells, so the cell holding its start, moved
+    by one where x lies below that cell's line or at or beyond the next, is the answer.
+    NaN gives the last cell, n − 1 (searchsorted sorts NaN last: n)."""
+
+    def __init__(self, lines):
+        self.lines = np.asarray(lines, dtype=float)
+        self.n = len(self.lines) - 1
+        if self.n < 1 or not np.all(np.diff(self.lines) > 0):
+            raise ValueError("grid lines must be increasing, at least two")
+        self.origin = float(self.lines[0])
+        self.bucket = 0.5 * float(np.diff(self.lines).min())
+        nb = int(np.ceil((self.lines[-1] - self.origin) / self.bucket)) + 1
+        starts = self.origin + self.bucket * np.arange(nb)
+        self.table = np.clip(np.searchsorted(self.lines, starts, side="right") - 1,
+                             0, self.n - 1).astype(np.intp)
+        self._last_bucket = nb - 1
+
+    def cells(self, x) -> np.ndarray:
+        """(m,) int: the index of the last line at or below each x (see the class)."""
+        x = np.asarray(x, dtype=float)
+        b = np.clip((x - self.origin) / self.bucket, 0.0, self._last_bucket)
+        b = np.nan_to_num(b, nan=self._last_bucket).astype(np.intp)
+        i = self.table[b]
+        return i - (x < self.lines[i]) + (x >= self.lines[i + 1])

@@ -29,6 +29,8 @@ from typing import Callable
 
 import numpy as np
 
+from .grading import LineIndex
+
 __all__ = ["OverlayGrid", "MarkerSet", "Injector", "kappa_for_mean", "inflow_profile",
            "BED_OFFSET"]
 
@@ -70,6 +72,7 @@ class OverlayGrid:
         self.widths, self.heights = np.diff(self.x_lines), np.diff(self.z_lines)
         if self.graded:
             self.dx, self.dz = float(self.widths.min()), float(self.heights.min())
+            self._x_index, self._z_index = LineIndex(self.x_lines), LineIndex(self.z_lines)
         else:
             self.dx = self.length / self.nx
             self.dz = self.height / self.nz
@@ -100,11 +103,11 @@ class OverlayGrid:
         interior cell edge goes to whichever side the floating-point division puts it.  O(m).
         """
         p = np.asarray(points, dtype=float).reshape(-1, 2)
-        if self.graded:             # a search per axis; NaN sorts last, then clipped
-            i = np.searchsorted(self.x_lines, p[:, 0], side="right") - 1.0
-            j = np.searchsorted(self.z_lines, p[:, 1], side="right") - 1.0
-            i[np.isnan(p[:, 0])] = 0.0
-            j[np.isnan(p[:, 1])] = 0.0
+        if self.graded:             # a table lookup per axis (grading.LineIndex), clipped
+            i = self._x_index.cells(p[:, 0])
+            j = self._z_index.cells(p[:, 1])
+            i[np.isnan(p[:, 0])] = 0
+            j[np.isnan(p[:, 1])] = 0
         else:
             i = np.floor(p[:, 0] / self.dx)
             j = np.floor(p[:, 1] / self.dz)

@@ -178,6 +178,26 @@ def _graded_grid():
     return OverlayGrid(1.0, 0.25, 8, 5, xs=xs, zs=zs)
 
 
+def test_the_line_index_is_the_search_of_the_grid_lines():
+    """grading.LineIndex answers what np.searchsorted(lines, x, side="right") - 1 does, for
+    every x (random, on the lines, one ulp either side of them, beyond the ends, ±inf),
+    exactly: it is a table lookup plus one comparison each way, no arithmetic on x but the
+    bucket's.  NaN is the last cell (searchsorted: one past it; callers clip or mask NaN)."""
+    from femchute.grading import LineIndex
+    rng = np.random.default_rng(7)
+    for lines in (grid_lines(1.0, 50, [0.3], [20, 30], [6.0, 1.0]),
+                  grid_lines(0.4, 12, [0.1, 0.15], [5, 3, 4], [3.0, 0.333, 2.0]),
+                  np.linspace(0.0, 3.0, 7), np.array([0.0, 1e-3, 1.0])):
+        x = np.concatenate([rng.uniform(lines[0] - 0.2, lines[-1] + 0.2, 20000), lines,
+                            np.nextafter(lines, -np.inf), np.nextafter(lines, np.inf),
+                            [np.inf, -np.inf, 1e300, -1e300]])
+        np.testing.assert_array_equal(LineIndex(lines).cells(x),
+                                      np.searchsorted(lines, x, side="right") - 1)
+        assert LineIndex(lines).cells(np.array([np.nan]))[0] == len(lines) - 2
+    with pytest.raises(ValueError, match="increasing"):
+        LineIndex([0.0, 0.5, 0.5, 1.0])
+
+
 def test_overlay_grid_locates_by_a_search_per_axis():
     g = _graded_grid()
     rng = np.random.default_rng(3)

@@ -22,6 +22,7 @@ from skfem import Basis, BilinearForm, ElementQuad2, ElementVector, FacetBasis, 
 
 from .. import forms
 from ..cutcell import CutQuadrature, FluidRegion, require_region
+from ..grading import LineIndex
 from ..rheology import strain_rate_norm
 from .assembly import at_points, bed_coefficients, effective_viscosity, has_bed_terms
 from .base import Discretisation
@@ -73,6 +74,8 @@ class StructuredLattice(Discretisation):
                  periodic_x: bool = False, xs=None, zs=None, bed=None):
         super().__init__(length, height, nx, nz, periodic_x, xs, zs, bed)
         xs, zs = self.x_lines, self.z_lines
+        if self.graded:
+            self._x_index, self._z_index = LineIndex(xs), LineIndex(zs)
         #: the mesh of the grid lines in grid coordinates (logical (s, n) on a curved bed)
         self.logical_mesh = self.make_mesh(xs, zs)
         self.mesh = (map_mesh(self.logical_mesh, self.bed_curve) if self.mapped
@@ -101,6 +104,10 @@ class StructuredLattice(Discretisation):
         self.velocity_nodes = np.full((2 * nx + 1, 2 * nz + 1), -1, dtype=np.int64)
         self.velocity_nodes[I, J] = np.arange(loc.shape[1])
         assert (self.velocity_nodes >= 0).all() and loc.shape[1] == self.velocity_nodes.size
+        cells = np.arange(nx * nz)
+        #: (3, 3, nx nz) the velocity node numbers of each cell's 3 x 3 Q2 nodes, by cell
+        #: e = i nz + j (one gather per point instead of two lattice lookups)
+        self._cell_velocity_nodes = self.velocity_nodes[_cell_lattice(cells // nz, cells % nz)]
         self._velocity_locs = logical_u.doflocs
         self._pressure_locs = logical_u.with_element(self.pressure_element).doflocs
         self.setup_pressure()
@@ -192,11 +199,9 @@ class StructuredLattice(Discretisation):
         ``basis.probes``); what ``velocity_at``, ``gradient_at`` and ``pressure_at`` evaluate
         the element polynomials with."""
         pts = np.asarray(points, dtype=float)
-        if self.graded:         # a search per axis (points outside: the end cells, extended)
-            i = np.clip(np.searchsorted(self.x_lines, pts[:, 0], side="right") - 1,
-                        0, self.nx - 1)
-            j = np.clip(np.searchsorted(self.z_lines, pts[:, 1], side="right") - 1,
-                        0, self.nz - 1)
+        if self.graded:         # a table lookup per axis (points outside: the end cells)
+            i = np.clip(self._x_index.cells(pts[:, 0]), 0, self.nx - 1)
+            j = np.clip(self._z_index.cells(pts[:, 1]), 0, self.nz - 1)
             return (i, j, (pts[:, 0] - self.x_lines[i]) / self.hx[i],
                     (pts[:, 1] - self.z_lines[j]) / self.hz[j])
         sx, sz = pts[:, 0] / self.dx, pts[:, 1] / self.dz
@@ -546,9 +551,14 @@ class Q2Lattice(StructuredLattice):
         ``ElementQuad1()`` for Taylor–Hood Q2–Q1); the only element a Q2-velocity pair
         chooses."""
 
-    def _q2_values(self, x, comp, i, j):
-        """(3, 3, n) nodal values of velocity component ``comp`` in cells (i, j)."""
-        return x[2 * self.velocity_nodes[_cell_lattice(i, j)] + comp]
+    def _q2_nodes(self, i, j):
+        """(3, 3, n) velocity node numbers of the Q2 nodes of cells (i, j)."""
+        return self._cell_velocity_nodes[:, :, i * self.nz + j]
+
+    def _q2_values(self, x, comp, nodes):
+        """(3, 3, n) nodal values of velocity component ``comp`` at the nodes ``nodes``
+        (:meth:`_q2_nodes`)."""
+        return x[2 * nodes + comp]
 
     def velocity_at(self, x, points) -> np.ndarray:
         """(n, 2) velocity (u, w) (m/s) at points (n, 2); points outside are clamped to the
@@ -563,8 +573,9 @@ class Q2Lattice(StructuredLattice):
         """(n, 2) the velocity components of x (as stored) in cells (i, j) at local s, t."""
         ls, lt = lagrange2(s), lagrange2(t)
         out = np.empty((len(i), 2))
+        nodes = self._q2_nodes(i, j)
         for comp in (0, 1):
-            vals = self._q2_values(x, comp, i, j)
+            vals = self._q2_values(x, comp, nodes)
             out[:, comp] = np.einsum("abn,an,bn->n", vals, ls, lt)
         return out
 
@@ -622,8 +633,9 @@ class Q2Lattice(StructuredLattice):
         else:
             ds, dt_ = lagrange2_d(s) / self.dx, lagrange2_d(t) / self.dz
         out = np.empty((len(i), 2, 2))
+        nodes = self._q2_nodes(i, j)
         for comp in (0, 1):
-            vals = self._q2_values(x, comp, i, j)
+            vals = self._q2_values(x, comp, nodes)
             out[:, comp, 0] = np.einsum("abn,an,bn->n", vals, ds, lt)
             out[:, comp, 1] = np.einsum("abn,an,bn->n", vals, ls, dt_)
         if self.mapped:         # ∇_X u = (∂u/∂(ξ, η)) J⁻¹, in the points' frame: Qᵀ ∇_X u Q
