@@ -522,7 +522,8 @@ def fig6(runs, out, time_hat=None, columns=20) -> Path:
         h = _depth_at(r, t, X[:, 0])
         step = max(1, (X.shape[0] - 1) // columns)
         sel = (Z <= h[:, None] + 1e-12) & (h[:, None] > 0)
-        sel[np.arange(X.shape[0]) % step != step // 2, :] = False
+        sel[~glyph_lines(X[:, 0], step), :] = False
+        sel[:, ~glyph_lines(Z[0, :], 1, offset=0)] = False
         ax.quiver(X[sel] / r.L, Z[sel] / r.H, F["u"][sel] / r.U, F["w"][sel] / r.U,
                   angles="uv", scale_units="inches", scale=2.5, width=0.002, color="k")
         ax.set_ylabel("ẑ = z/H")
@@ -670,6 +671,28 @@ def _cell_mean(a):
     return 0.25 * (a[:-1, :-1] + a[1:, :-1] + a[:-1, 1:] + a[1:, 1:])
 
 
+def glyph_lines(coords, step: int, offset: int | None = None) -> np.ndarray:
+    """Bool mask of the grid lines (sorted coordinates, m) that carry vector glyphs, about
+    one in ``step``: on equally spaced lines every step-th from ``offset`` (default
+    step // 2); on graded lines the line nearest to each of len/step points spaced evenly
+    over their extent (from the same fraction offset/step of a spacing), so the arrows of a
+    graded mesh are spread as evenly as a uniform mesh's, not crowded where the cells are
+    small."""
+    coords = np.asarray(coords, dtype=float)
+    n = len(coords)
+    keep = np.zeros(n, dtype=bool)
+    d = np.diff(coords)
+    offset = step // 2 if offset is None else offset
+    if n < 2 or np.allclose(d, d[0], rtol=1e-9, atol=0.0):
+        keep[np.arange(n) % step == offset] = True
+        return keep
+    count = max(1, n // step)
+    spacing = (coords[-1] - coords[0]) / count
+    targets = coords[0] + (np.arange(count) + offset / step) * spacing
+    keep[np.abs(coords[:, None] - targets[None, :]).argmin(axis=0)] = True
+    return keep
+
+
 def _speed(r, F):
     return np.hypot(F["u"], F["w"]) / r.U
 
@@ -693,8 +716,8 @@ def _speed_vectors(ax, r, t, X, Z, F, columns):
     Xc, Zc = _cell_mean(X), _cell_mean(Z)
     sel = Zc <= _depth_at(r, t, Xc[:, 0])[:, None]
     step = max(1, Xc.shape[0] // columns)
-    sel[np.arange(Xc.shape[0]) % step != step // 2, :] = False
-    sel[:, 1::2] = False
+    sel[~glyph_lines(Xc[:, 0], step), :] = False
+    sel[:, ~glyph_lines(Zc[0, :], 2, offset=0)] = False
     u, w = _cell_mean(F["u"])[sel] / r.U, _cell_mean(F["w"])[sel] / r.U
     if r.bed is not None:               # (u_s, u_n) -> the true horizontal and vertical
         angle = r.bed.angle(Xc[sel]) - r.zeta

@@ -475,3 +475,21 @@ def test_the_channel_mean_weights_graded_columns_by_their_widths():
     assert _profile_scalars(p, 1.0)["h_channel_mean"] == pytest.approx(0.1, rel=1e-14)
     p["h"] = np.where(x < 0.5, 0.1, 0.0)
     assert _profile_scalars(p, 1.0)["h_channel_mean"] == pytest.approx(0.05, rel=1e-14)
+
+
+def test_vector_glyphs_are_spread_evenly_over_graded_columns():
+    """femchute.plots.glyph_lines: on equal spacing the old rule (every step-th line from
+    step // 2, or from 0); on 50 lines graded 6:1 over the first 0.3 (20 cells there) and
+    uniform beyond, one line in five picks the lines nearest to 0.05, 0.15, ..., 0.95: three
+    in the fine third, not the four of every fifth line (which puts the arrows twice as close
+    there), and every gap between picked lines within one coarse cell (0.023) of the target
+    spacing 0.1, since each pick lies within half a cell of its target."""
+    from femchute.plots import glyph_lines
+    uniform = np.linspace(0.0, 1.0, 51)
+    np.testing.assert_array_equal(glyph_lines(uniform, 5), np.arange(51) % 5 == 2)
+    np.testing.assert_array_equal(glyph_lines(uniform, 2, offset=0), np.arange(51) % 2 == 0)
+    graded = grid_lines(1.0, 50, [0.3], [20, 30], [6.0, 1.0])
+    picked = graded[glyph_lines(graded, 5)]
+    assert len(picked) == 10 and np.count_nonzero(picked < 0.3) == 3
+    coarse = np.diff(graded).max()
+    assert np.all(np.abs(np.diff(picked) - 0.1) <= coarse + 1e-12)
