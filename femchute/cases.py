@@ -259,6 +259,14 @@ class Inflow:
                      "onto the quadratic velocity trace on x = 0: the inflow flux is exact on "
                      "every mesh; docs/theory-surface.md)", kinds=("chute",),
                      choices=("nodal", "l2"))
+    duration: float = key(None, unit="s", doc="a finite silo: the gate closes at t = "
+                          "duration (a step lands on it): the inflow stops, exactly h_in "
+                          "mean_velocity duration has entered, and the inlet x = 0 becomes "
+                          "a no-slip wall over its whole height (u = w = 0, as the gate wall "
+                          "above h_in always is); the chute can then come to rest "
+                          "(time.stop_kinetic_energy; docs/theory-surface.md, \"A finite "
+                          "silo\"); unset: the silo feeds to time.end",
+                          kinds=("chute",), check=POS)
 
 
 @dataclass(frozen=True)
@@ -361,8 +369,10 @@ class Time:
     stop_kinetic_energy: float = key(None, doc="end the run (as at time.end) at the first "
                                      "output time such that the kinetic energy of the "
                                      "material has stayed below this fraction of its peak at "
-                                     "every step since the previous output time; unset: run "
-                                     "to time.end", kinds=("release",),
+                                     "every step since the previous output time; for a chute "
+                                     "(which needs inflow.duration) only output times after "
+                                     "the gate closed count, over the steps since it closed; "
+                                     "unset: run to time.end", kinds=("chute", "release"),
                                      check=(lambda v: 0 < v < 1, "in (0, 1)"))
 
 
@@ -661,9 +671,13 @@ def _check_consistency(case: Case) -> None:
         raise CaseError(f"mesh.markers_per_cell = {m.markers_per_cell}: at most 20")
     _check_grading(case)
     _check_bends(case)
-    if case.time.stop_kinetic_energy is not None and case.kind != "release":
-        raise CaseError(f"time.stop_kinetic_energy is for kind = 'release', not kind = "
-                        f"'{case.kind}'")
+    if case.time.stop_kinetic_energy is not None and case.kind not in ("chute", "release"):
+        raise CaseError(f"time.stop_kinetic_energy is for kind = 'release' and 'chute', not "
+                        f"kind = '{case.kind}'")
+    if (case.time.stop_kinetic_energy is not None and case.kind == "chute"
+            and case.inflow.duration is None):
+        raise CaseError("time.stop_kinetic_energy needs inflow.duration for kind = 'chute' "
+                        "(a silo that feeds until time.end never comes to rest)")
     if case.time.dt_min >= case.time.dt_max:
         raise CaseError(f"time.dt_min = {case.time.dt_min!r}: must be < time.dt_max = "
                         f"{case.time.dt_max!r}")

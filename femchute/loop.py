@@ -23,7 +23,8 @@ import threading
 from dataclasses import dataclass, field
 from typing import Callable
 
-__all__ = ["SimulationError", "Schedule", "TimeInterval", "EveryStep", "Callback", "TimeLoop",
+__all__ = ["SimulationError", "Schedule", "TimeInterval", "AtTime", "EveryStep", "Callback",
+           "TimeLoop",
            "InterruptFlag", "StopRequested", "sigint_deferred", "last_signal"]
 
 log = logging.getLogger(__name__)
@@ -146,6 +147,37 @@ class TimeInterval(Schedule):
         if not (k - 1) * interval <= t + tol or not k * interval > t - tol:
             raise ValueError(f"index {k} (next time {k * interval:.6g} s) does not follow "
                              f"t = {t:.6g} s")
+
+
+@dataclass
+class AtTime(Schedule):
+    """Due once, at ``time`` (s): aligned, so a step lands on it (a chute's gate closing,
+    inflow.duration); ``done`` once it was due."""
+    time: float
+    done: bool = False
+    aligned = True
+
+    @property
+    def next_time(self) -> float:
+        return float("inf") if self.done else self.time
+
+    def due(self, t: float, landed_on: float | None) -> bool:
+        return not self.done and (t >= self.time * (1 - LANDING_RTOL) or
+                                  (landed_on is not None and same_time(landed_on, self.time)))
+
+    def advance(self, t: float) -> None:
+        self.done = True
+
+    def state(self) -> dict:
+        """{"time": s, "done": bool}."""
+        return {"time": self.time, "done": self.done}
+
+    def load_state(self, state: dict, t: float) -> None:
+        """The checkpoint's position, or (another time) done once ``t`` has passed it."""
+        if state.get("time") == self.time and isinstance(state.get("done"), bool):
+            self.done = state["done"]
+        else:
+            self.done = t >= self.time * (1 - LANDING_RTOL)
 
 
 def _finite_number(v) -> bool:

@@ -447,12 +447,17 @@ class Injector:
 
     independent of how [0, t] was split into steps.  For a uniform profile and full strips the
     markers form the seeding lattice (spacing dx/k along x, dz/k along z).
+
+    ``duration`` (s, None: never): the gate closes then; the inflow time stops at it, so the
+    inflow volume is q·duration exactly however the steps straddle it (the parcels not yet
+    whole stay unemitted, less than one marker per strip).
     """
 
     GAUSS_POINTS = 16
 
     def __init__(self, grid: OverlayGrid, k: int, inflow_height: float,
-                 velocity_profile: Callable[[np.ndarray], np.ndarray]):
+                 velocity_profile: Callable[[np.ndarray], np.ndarray],
+                 duration: float | None = None):
         k = _positive_int(k, "k")
         if not 0 < inflow_height <= grid.height:
             raise ValueError(f"inflow_height must be in (0, {grid.height}], got {inflow_height!r}")
@@ -474,7 +479,13 @@ class Injector:
         if np.any(self.strip_flux < 0) or not np.all(np.isfinite(self.strip_flux)):
             raise ValueError("the inflow profile must be finite and >= 0 on [0, inflow_height]")
         self.time = 0.0
+        self.duration = math.inf if duration is None else float(duration)
         self.emitted = np.zeros(len(self.strip_heights), dtype=np.int64)
+
+    @property
+    def closed(self) -> bool:
+        """Whether the inflow time has reached ``duration`` (the gate is shut)."""
+        return self.time >= self.duration
 
     @property
     def nstrips(self) -> int:
@@ -506,7 +517,11 @@ class Injector:
         """
         if dt < 0:
             raise ValueError(f"dt must be >= 0, got {dt!r}")
-        self.time += float(dt)
+        self.time = min(self.time + float(dt), self.duration)
+        if self.time >= self.duration * (1 - 1e-9):
+            # a step that landed on the closing time to round-off (the time loop's landing
+            # tolerance, femchute.loop.MERGE_RTOL) closes the gate there
+            self.time = self.duration
         inflow_area = self.strip_flux * self.time                       # A_s (m^2)
         total = np.floor(inflow_area / self.area).astype(np.int64)      # N_s = floor(A_s / a)
         total = np.maximum(total, self.emitted)                          # never take back

@@ -14,8 +14,8 @@ from __future__ import annotations
 import logging
 import time
 
-from .loop import LANDING_RTOL, SimulationError, StopRequested, TimeInterval, TimeLoop, \
-    sigint_deferred
+from .loop import LANDING_RTOL, AtTime, SimulationError, StopRequested, TimeInterval, \
+    TimeLoop, sigint_deferred
 from .rundir import make_summary
 from .writers import RunWriter, _os_message
 
@@ -39,7 +39,12 @@ class KineticEnergyStop:
     output time, if the kinetic energy stayed below f × its peak so far at every step since
     the previous output time, the loop's end becomes now, so the run finishes here with its
     outputs as at time.end (summary.json: details.stopped_by; the model keeps
-    ``stopped_by``, so a resumed run stays stopped: :meth:`resumed`)."""
+    ``stopped_by``, so a resumed run stays stopped: :meth:`resumed`).
+
+    A chute's silo (inflow.duration) must have closed first: while the gate is open nothing
+    is checked, and the window of the first check after it closed holds only the steps since
+    the closing (the surface restarts it then); a window without a step (an output time on
+    the closing time itself) is not a check.  The peak is the run's, feeding included."""
 
     def __init__(self, loop: TimeLoop, fraction: float):
         self.loop = loop
@@ -50,7 +55,10 @@ class KineticEnergyStop:
         if out is not None and model.t < out.schedule.next_time * (1 - LANDING_RTOL):
             return                                  # not an output time
         s = model.surface
-        if s.restart_kinetic_energy_window() < self.fraction * s.kinetic_energy_peak:
+        if getattr(s, "gate_open", False):
+            return                                  # a silo still feeding
+        steps = s.kinetic_energy_window_steps
+        if s.restart_kinetic_energy_window() < self.fraction * s.kinetic_energy_peak and steps:
             model.stopped_by = "kinetic_energy"
             self.loop.end = model.t
 
@@ -62,9 +70,14 @@ class KineticEnergyStop:
 
 
 def simulation_loop(sim) -> TimeLoop:
-    """The time loop of a :class:`~femchute.simulation.Simulation`: its guards, then the
-    kinetic-energy stop when the case has ``time.stop_kinetic_energy`` (release only)."""
+    """The time loop of a :class:`~femchute.simulation.Simulation`: its guards, a step that
+    lands on the closing time of a chute's finite silo (``inflow.duration``: the gate closes
+    there, docs/theory-surface.md "A finite silo"), then the kinetic-energy stop when the case
+    has ``time.stop_kinetic_energy``."""
     loop = make_loop(sim, sim.guards(), step_errors=sim.step_errors)
+    inflow = sim.case.inflow
+    if inflow is not None and inflow.duration is not None:
+        loop.add_callback("gate", lambda _: None, AtTime(inflow.duration))
     f = sim.case.time.stop_kinetic_energy
     if f is not None:
         loop.add_callback("stop_kinetic_energy", KineticEnergyStop(loop, f))

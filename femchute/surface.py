@@ -218,6 +218,8 @@ class MarkerTrackedSurface(FreeSurface):
     def move(self, velocity_at, dt):
         """Advect the markers (RK2 midpoint); wrap them (periodic) or remove those that left
         at x = L (outflow); remove those above z = H; then the inflow of the step."""
+        if self.tracks_kinetic_energy:
+            self._measure_kinetic_energy(velocity_at)
         t0 = time.perf_counter()
         m, g = self.markers, self.grid
         before = m.positions.copy() if self.walls is not None else None
@@ -266,18 +268,92 @@ class MarkerTrackedSurface(FreeSurface):
                 "escaped": self.escaped_volume, "in_domain": vol, "initial": initial,
                 "error": err, "relative_error": err / total if total > 0 else 0.0}
 
+    #: whether the kinetic energy of the material is tracked (released material, a chute of
+    #: a finite silo): the timeseries columns x_front, h_max, kinetic_energy and the
+    #: stop criterion of time.stop_kinetic_energy (femchute.run.KineticEnergyStop)
+    tracks_kinetic_energy = False
+    #: bulk density ρ (kg/m³) of the kinetic energy: the case's material.density
+    #: (make_surface)
+    density = 1.0
+
+    #: kinetic energy (J per metre width) after the last step, its largest value so far, and
+    #: its largest value since :meth:`restart_kinetic_energy_window` (the stop criterion)
+    kinetic_energy = 0.0
+    kinetic_energy_peak = 0.0
+    kinetic_energy_window = 0.0
+
+    def _measure_kinetic_energy(self, velocity_at) -> None:
+        """The kinetic energy of the step's velocity over the material it was solved on (the
+        markers before they move)."""
+        t0 = time.perf_counter()
+        m = self.markers
+        if m.n:
+            u = np.asarray(velocity_at(m.positions), dtype=float)
+            ke = 0.5 * self.density * m.area * float(np.einsum("ij,ij->", u, u))
+        else:
+            ke = 0.0
+        self.wall_time += time.perf_counter() - t0
+        self.kinetic_energy = ke
+        self.kinetic_energy_peak = max(self.kinetic_energy_peak, ke)
+        self.kinetic_energy_window = max(self.kinetic_energy_window, ke)
+        self.kinetic_energy_window_steps += 1
+
+    #: steps measured since :meth:`restart_kinetic_energy_window`
+    kinetic_energy_window_steps = 0
+
+    def restart_kinetic_energy_window(self) -> float:
+        """The largest kinetic energy since the last call (J/m); the next window starts."""
+        top, self.kinetic_energy_window = self.kinetic_energy_window, 0.0
+        self.kinetic_energy_window_steps = 0
+        return top
+
+    @property
+    def series_columns(self) -> tuple[str, ...]:
+        return ("x_front", "h_max", "kinetic_energy") if self.tracks_kinetic_energy else ()
+
+    def series_values(self) -> dict:
+        """With the kinetic energy tracked: x_front, the largest x holding material (m);
+        h_max, the largest depth (m); kinetic_energy: ρ/2 Σ_p a_p |u(x_p)|² over the markers
+        p (area a_p), the material's ρ/2 ∫|u|² (J per metre width) of the last step's
+        velocity (0 before the first)."""
+        if not self.tracks_kinetic_energy:
+            return {}
+        pos = self.markers.positions
+        return {"x_front": float(pos[:, 0].max()) if len(pos) else 0.0,
+                "h_max": float(self.column_depth().max(initial=0.0)),
+                "kinetic_energy": self.kinetic_energy}
+
     def summary(self) -> dict:
-        return dict(super().summary(), markers=len(self.markers))
+        """The markers; with the kinetic energy tracked x_front, h_max and, under
+        ``details`` (summary.json's place for what one solver has), the kinetic energy and
+        its peak (J/m)."""
+        out = dict(self.series_values(), markers=len(self.markers))
+        if self.tracks_kinetic_energy:
+            details = {"kinetic_energy": out.pop("kinetic_energy"),
+                       "kinetic_energy_peak": self.kinetic_energy_peak}
+            out = dict(out, details=details)
+        return out
 
     def state(self) -> dict:
-        return {"markers": self.markers.state(), "outflow_volume": self.outflow_volume,
-                "escaped_volume": self.escaped_volume, "flux_out": self._flux_out}
+        out = {"markers": self.markers.state(), "outflow_volume": self.outflow_volume,
+               "escaped_volume": self.escaped_volume, "flux_out": self._flux_out}
+        if self.tracks_kinetic_energy:
+            out.update(kinetic_energy=self.kinetic_energy,
+                       kinetic_energy_peak=self.kinetic_energy_peak,
+                       kinetic_energy_window=self.kinetic_energy_window,
+                       kinetic_energy_window_steps=self.kinetic_energy_window_steps)
+        return out
 
     def load_state(self, state: dict) -> None:
         self.markers.load_state(state["markers"])
         self.outflow_volume = state["outflow_volume"]
         self.escaped_volume = state["escaped_volume"]
         self._flux_out = state["flux_out"]
+        if self.tracks_kinetic_energy:
+            self.kinetic_energy = float(state.get("kinetic_energy", 0.0))
+            self.kinetic_energy_peak = float(state.get("kinetic_energy_peak", 0.0))
+            self.kinetic_energy_window = float(state.get("kinetic_energy_window", 0.0))
+            self.kinetic_energy_window_steps = int(state.get("kinetic_energy_window_steps", 1))
 
 
 class SiloFedChute(MarkerTrackedSurface):
@@ -295,13 +371,35 @@ class SiloFedChute(MarkerTrackedSurface):
         self.trace = inflow.trace
         self.inflow_velocity = inflow_profile(inflow.profile, inflow.mean_velocity,
                                               inflow.height, inflow.alpha, inflow.beta)
-        self.injector = Injector(grid, markers_per_cell, inflow.height, self.inflow_velocity)
-        self.inlet_height = inflow.height if cut_cells else 0.0
+        self.injector = Injector(grid, markers_per_cell, inflow.height, self.inflow_velocity,
+                                 duration=inflow.duration)
+        self._gate_height = inflow.height if cut_cells else 0.0
+        self.inlet_height = self._gate_height
+        #: the time the gate closes (s; inflow.duration), None: never
+        self.closes_at = inflow.duration
+        self.tracks_kinetic_energy = inflow.duration is not None
+        #: whether the gate is open (the silo feeds); set False by the step that reaches
+        #: inflow.duration (:meth:`_inflow`)
+        self.gate_open = True
+        #: set when the gate has just closed: the simulation takes the new inlet
+        #: conditions (a wall) and clears it
+        self.inlet_changed = False
+
+    def _close_gate(self) -> None:
+        """The gate closes: no inflow, the inlet a no-slip wall, no surface guaranteed at
+        x = 0, and the kinetic-energy window of the stop starts now."""
+        self.gate_open = False
+        self.inlet_height = 0.0
+        self.inlet_changed = True
+        self.restart_kinetic_energy_window()
 
     def inlet_conditions(self, disc):
         """u = (u_in(z), 0) on the velocity dofs at x = 0: the nodal values of u_in, or
-        (trace 'l2') its flux-exact L2 projection onto the quadratic trace."""
+        (trace 'l2') its flux-exact L2 projection onto the quadratic trace; once the gate
+        has closed (inflow.duration) u = w = 0 there, a no-slip wall."""
         inlet = disc.velocity_dofs_where(lambda X, Z: np.isclose(X, 0.0))
+        if not self.gate_open:
+            return inlet, np.zeros(len(inlet))
         loc = disc.velocity_dof_locations()[:, inlet]
         if self.trace == "l2":
             g = self.grid
@@ -326,13 +424,19 @@ class SiloFedChute(MarkerTrackedSurface):
         return x
 
     def _inflow(self, dt):
+        """The markers of the step's inflow (none past the closing time: the injector's
+        inflow time stops there); the gate closes after the step that reaches it."""
         self.markers.add(self.injector.inject(dt))
+        if self.gate_open and self.injector.closed:
+            self._close_gate()
 
     @property
     def flux_in(self) -> float:
-        return self.injector.flux
+        return self.injector.flux if self.gate_open else 0.0
 
     def inflow_speed(self) -> float:
+        if not self.gate_open:
+            return 0.0
         return float(np.max(self.inflow_velocity(self.injector.strip_centres)))
 
     def mass_balance(self) -> dict:
@@ -352,6 +456,9 @@ class SiloFedChute(MarkerTrackedSurface):
     def load_state(self, state: dict) -> None:
         super().load_state(state)
         self.injector.load_state(state["injector"])
+        self.gate_open = not self.injector.closed
+        self.inlet_height = self._gate_height if self.gate_open else 0.0
+        self.inlet_changed = False
 
 
 def l2_trace(u_in, h_in: float, nz: int, dz: float, lines=None) -> np.ndarray:
@@ -462,66 +569,8 @@ class ReleasedMaterial(MarkerTrackedSurface):
     def mass_balance(self) -> dict:
         return self._balance(0.0, self.initial_volume)
 
-    #: bulk density ρ (kg/m³) of the kinetic energy: ``density`` of the constructor, the
-    #: case's material.density (make_surface)
-    density = 1.0
-
-    #: kinetic energy (J per metre width) after the last step, its largest value so far, and
-    #: its largest value since :meth:`restart_kinetic_energy_window` (the stop criterion)
-    kinetic_energy = 0.0
-    kinetic_energy_peak = 0.0
-    kinetic_energy_window = 0.0
-
-    def move(self, velocity_at, dt):
-        """The kinetic energy of the step's velocity over the material it was solved on (the
-        markers before they move), then the move."""
-        t0 = time.perf_counter()
-        m = self.markers
-        if m.n:
-            u = np.asarray(velocity_at(m.positions), dtype=float)
-            ke = 0.5 * self.density * m.area * float(np.einsum("ij,ij->", u, u))
-        else:
-            ke = 0.0
-        self.wall_time += time.perf_counter() - t0
-        self.kinetic_energy = ke
-        self.kinetic_energy_peak = max(self.kinetic_energy_peak, ke)
-        self.kinetic_energy_window = max(self.kinetic_energy_window, ke)
-        super().move(velocity_at, dt)
-
-    def restart_kinetic_energy_window(self) -> float:
-        """The largest kinetic energy since the last call (J/m); the next window starts."""
-        top, self.kinetic_energy_window = self.kinetic_energy_window, 0.0
-        return top
-
-    series_columns = ("x_front", "h_max", "kinetic_energy")
-
-    def series_values(self) -> dict:
-        """x_front: the largest x holding material (m); h_max: the largest depth (m);
-        kinetic_energy: ρ/2 Σ_p a_p |u(x_p)|² over the markers p (area a_p), the material's
-        ρ/2 ∫|u|² (J per metre width) of the last step's velocity (0 before the first)."""
-        pos = self.markers.positions
-        return {"x_front": float(pos[:, 0].max()) if len(pos) else 0.0,
-                "h_max": float(self.column_depth().max(initial=0.0)),
-                "kinetic_energy": self.kinetic_energy}
-
-    def summary(self) -> dict:
-        """x_front, h_max and markers; the kinetic energy and its peak (J/m) under
-        ``details`` (summary.json's place for what one solver has)."""
-        out = super().summary()
-        details = {"kinetic_energy": out.pop("kinetic_energy"),
-                   "kinetic_energy_peak": self.kinetic_energy_peak}
-        return dict(out, details=details)
-
-    def state(self) -> dict:
-        return dict(super().state(), kinetic_energy=self.kinetic_energy,
-                    kinetic_energy_peak=self.kinetic_energy_peak,
-                    kinetic_energy_window=self.kinetic_energy_window)
-
-    def load_state(self, state: dict) -> None:
-        super().load_state(state)
-        self.kinetic_energy = float(state.get("kinetic_energy", 0.0))
-        self.kinetic_energy_peak = float(state.get("kinetic_energy_peak", 0.0))
-        self.kinetic_energy_window = float(state.get("kinetic_energy_window", 0.0))
+    #: the released material's kinetic energy is tracked (time.stop_kinetic_energy)
+    tracks_kinetic_energy = True
 
 
 def make_surface(case, grid: OverlayGrid) -> FreeSurface:
@@ -538,5 +587,6 @@ def make_surface(case, grid: OverlayGrid) -> FreeSurface:
                                    bed=bed_curve_of(case.geometry))
     else:
         surface = SiloFedChute(grid, case.mesh.markers_per_cell, case.inflow, cut, floor)
+        surface.density = case.material.density
     surface.overhang_marker_fraction = case.discretisation.overhang == "marker-fraction"
     return surface

@@ -144,7 +144,13 @@ def test_stop_kinetic_energy_inside_0_1_is_accepted(value):
     assert math.isfinite(case.time.stop_kinetic_energy)
 
 
-def test_stop_kinetic_energy_is_for_released_material_only():
-    with pytest.raises(CaseError, match=r"time\.stop_kinetic_energy is for kind = 'release'"):
+def test_stop_kinetic_energy_is_for_released_material_and_finite_silos_only():
+    """A chute needs a silo that stops feeding (inflow.duration; tests/test_finite_silo.py),
+    a layer of fixed depth never stops."""
+    with pytest.raises(CaseError, match=r"time\.stop_kinetic_energy needs inflow\.duration"):
         load_case(ROOT / "cases" / "paper" / "coulomb-d25-coarse.toml",
+                  ["time.stop_kinetic_energy=1e-3"])
+    with pytest.raises(CaseError, match=r"time\.stop_kinetic_energy is for kind = 'release' "
+                                        r"and 'chute', not kind = 'layer'"):
+        load_case(ROOT / "cases" / "verification" / "coulomb-layer.toml",
                   ["time.stop_kinetic_energy=1e-3"])

@@ -45,6 +45,10 @@ def check_supported(case) -> None:
     if getattr(case, "walls", None) is not None:
         raise CaseError("[walls]: the FD reference has no walls across the flow (femchute "
                         "runs them)")
+    inflow = getattr(case, "inflow", None)
+    if inflow is not None and getattr(inflow, "duration", None) is not None:
+        raise CaseError("inflow.duration: the FD reference's silo feeds to time.end (femchute "
+                        "runs a finite silo)")
     from femchute.grading import is_graded
     if is_graded(case):
         raise CaseError("mesh.x_breaks/x_ratios/z_breaks/z_ratios: the FD reference runs on "
