@@ -186,3 +186,20 @@ def test_the_fd_reference_refuses_a_finite_silo():
     from verification.solver import check_supported
     with pytest.raises(CaseError, match="inflow.duration"):
         check_supported(load_case(CASE))
+
+
+def test_the_deposit_analysis_of_the_study_keeps_the_mass(silo):
+    """cases/studies/curved_runout.py --chute on the silo run: the hat-kernel depth is
+    mass-consistent (Σ h Δx = the markers' area, docs/theory-surface.md "Flow depth"), so the
+    deposit's volume is the volume in the domain to round-off; on a straight bed the
+    physical area is the same; the markers' front is the summary's x_front."""
+    import sys
+    sys.path.insert(0, str(ROOT / "cases" / "studies"))
+    from curved_runout import analyse_chute
+    _, _, summary, run = silo
+    c = analyse_chute(run.path)
+    assert c["volume"] == pytest.approx(summary["mass_balance"]["in_domain"], rel=1e-12)
+    assert c["area"] == c["volume"]
+    assert c["front"] == summary["x_front"]
+    assert c["stopped_by"] == "kinetic_energy" and c["closes_at"] == 0.125
+    assert c["rear"] < c["s_h_max"] < c["front_profile"] <= c["front"] + 0.02

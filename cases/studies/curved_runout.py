@@ -107,6 +107,290 @@ def analyse(run_dir: Path) -> dict:
     return out
 
 
+def dead_zone_over(run_dir: Path, t0: float, t1: float, threshold: float = 0.05) -> dict:
+    """The dead zone over a time window: the cells that hold material at every field output
+    time in [t0, t1] (s) and whose mean speed stays below ``threshold`` (m/s) at each; their
+    area (m², physical: logical cells times 1 − κ n at their centres), the arc-length range
+    of their columns (m), their largest bed-normal height (m), and the cell centres (s, n)."""
+    from femchute.plots import Run
+    r = Run(run_dir)
+    bed = bed_curve_of(r.case.geometry)
+    times = r.field_times
+    sel = np.flatnonzero((times >= t0 - 1e-9) & (times <= t1 + 1e-9))
+    if not len(sel):
+        raise ValueError(f"no field output in [{t0}, {t1}] s")
+    dead = None
+    for k in sel:
+        t, X, Z, F, fluid = r.field(times[k] / r.T)
+        speed = np.hypot(F["u"], F["w"])
+        cell_speed = 0.25 * (speed[:-1, :-1] + speed[1:, :-1] + speed[:-1, 1:] + speed[1:, 1:])
+        here = fluid & (cell_speed < threshold)
+        dead = here if dead is None else dead & here
+    Xc = 0.25 * (X[:-1, :-1] + X[1:, :-1] + X[:-1, 1:] + X[1:, 1:])
+    Zc = 0.25 * (Z[:-1, :-1] + Z[1:, :-1] + Z[:-1, 1:] + Z[1:, 1:])
+    area = np.diff(X[:, 0])[:, None] * np.diff(Z[0])[None, :] * bed.metric(Xc, Zc)
+    return dict(t0=float(times[sel[0]]), t1=float(times[sel[-1]]), outputs=len(sel),
+                threshold=threshold, area=float(area[dead].sum()),
+                s_range=(float(Xc[dead].min()), float(Xc[dead].max())) if dead.any() else None,
+                n_max=float(Z[1:, 1:][dead].max()) if dead.any() else 0.0,
+                centres=(Xc[dead], Zc[dead]))
+
+
+def analyse_chute(run_dir: Path, h_min: float = 1e-3, front_tolerance: float = 0.01) -> dict:
+    """A silo-fed chute run to rest (inflow.duration, time.stop_kinetic_energy): the deposit
+    at the last output (depth profile h(s) of profiles.csv, columns deeper than ``h_min``),
+    its front and rear (m of arc length; the markers' front x_front of timeseries.csv), its
+    largest depth and where, its volume (logical ∫ h ds and physical ∫ (h − κ h²/2) ds); the
+    run-out length past the end of the last bend and in the horizontal from the gate; the
+    time the gate closed, the time the stop fired, and the time after which the front stayed
+    within ``front_tolerance`` (m) of its final position."""
+    run = RunDirectory(run_dir)
+    case = run.case
+    bed = bed_curve_of(case.geometry)
+    p, ts, summary = run.profiles, run.timeseries, run.summary
+    times = np.unique(p["t"])
+    last = p["t"] == times[-1]
+    s, h = p["x"][last], np.nan_to_num(p["h"][last])
+    wet = h > h_min
+    ds = np.diff(np.unique(p["x"]))[0]
+    kappa = bed.curvature(s)
+    front_s = float(s[wet].max())
+    k_f = int(np.flatnonzero(wet)[-1])          # the deposit: the wet run ending at the front
+    k_r = k_f
+    while k_r > 0 and wet[k_r - 1]:
+        k_r -= 1
+    x_front = ts["x_front"]
+    final = float(x_front[-1])
+    moving = np.flatnonzero(np.abs(x_front - final) > front_tolerance)
+    t_front = float(ts["t"][moving[-1] + 1]) if len(moving) else float(ts["t"][0])
+    arcs = bed.arcs()
+    s_flat = arcs[-1][1] if arcs else 0.0
+    xi_front, _ = true_plane(bed, final)
+    k = int(np.argmax(h))
+    details = summary.get("details", {})
+    return dict(t_end=float(times[-1]), closes_at=case.inflow.duration,
+                stop_time=details.get("stop_time"), stopped_by=details.get("stopped_by"),
+                t_front=t_front, front=final, front_profile=front_s,
+                rear=float(s[k_r]), wet_rear=float(s[wet].min()),
+                h_max=float(h[k]), s_h_max=float(s[k]),
+                volume=float(np.sum(h) * ds), area=float(np.sum(h - 0.5 * kappa * h**2) * ds),
+                inflow=summary["mass_balance"]["inflow"],
+                in_domain=summary["mass_balance"]["in_domain"],
+                outflow=summary["mass_balance"]["outflow"],
+                runout_past_bend=final - s_flat, s_bend_end=s_flat,
+                horizontal_front=float(xi_front),
+                ke_peak=details.get("kinetic_energy_peak"), ke_end=details.get("kinetic_energy"))
+
+
+def _masked(bed, s, h):
+    """(ξ, η) (m) of the surface X(s, h(s)), NaN where h is NaN (dry columns)."""
+    xi, eta = true_plane(bed, s, np.nan_to_num(h))
+    return np.where(np.isnan(h), np.nan, xi), np.where(np.isnan(h), np.nan, eta)
+
+
+def chute_deposit_figure(run_dir: Path, out: Path, times=(0.5, 1.0, 1.5, 2.0),
+                         dead=None) -> Path:
+    """The chute from release to deposit in the physical plane: the surface at ``times``
+    (s) and at rest, the bed, the dead zone's cells (``dead``: :func:`dead_zone_over`);
+    below it the front x_front and the kinetic energy against time with the gate's closing
+    and the stop."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    run = RunDirectory(run_dir)
+    case = run.case
+    bed = bed_curve_of(case.geometry)
+    p, ts = run.profiles, run.timeseries
+    out_times = np.unique(p["t"])
+    fig, (a0, a1) = plt.subplots(2, 1, figsize=(8.5, 6.5), layout="constrained",
+                                 height_ratios=(1.5, 1))
+    sb = np.linspace(0.0, case.geometry.length, 600)
+    xb, eb = true_plane(bed, sb)
+    a0.fill_between(xb, eb, eb.min() - 0.05, color="0.85")
+    a0.plot(xb, eb, color="0.4", lw=1)
+    for t, c in zip(list(times) + [out_times[-1]], ["C0", "C1", "C2", "C3", "k"]):
+        k = int(np.argmin(np.abs(out_times - t)))
+        sel = p["t"] == out_times[k]
+        xi, eta = _masked(bed, p["x"][sel], np.where(np.nan_to_num(p["h"][sel]) > 1e-3,
+                                                      p["h"][sel], np.nan))
+        label = (f"at rest, t = {out_times[k]:.2f} s" if k == len(out_times) - 1
+                 else f"t = {out_times[k]:.2f} s")
+        a0.plot(xi, eta, color=c, lw=1.6 if c == "k" else 1.0, label=label)
+    if dead is not None and len(dead["centres"][0]):
+        xi, eta = true_plane(bed, *dead["centres"])
+        a0.plot(xi, eta, "s", ms=2.5, color="C4", alpha=0.7,
+                label=f"dead zone: |u| < {dead['threshold']:g} m/s over "
+                      f"{dead['t0']:.2f}–{dead['t1']:.2f} s")
+    a0.set_aspect("equal")
+    a0.set_ylim(eb.min() - 0.05, 0.15)
+    a0.set(xlabel="horizontal (m)", ylabel="vertical (m)",
+           title=f"{case.case.name}: surface from release to deposit")
+    a0.legend(fontsize=7, loc="upper right")
+    a1.plot(ts["t"], ts["x_front"], color="C0", label="front x_front (m of arc length)")
+    a1.set(xlabel="t (s)", ylabel="front s (m)")
+    a1.axvline(case.inflow.duration, color="0.5", ls="--", lw=0.8)
+    a1.text(case.inflow.duration, 0.2, " gate closes", fontsize=7, color="0.4")
+    ax = a1.twinx()
+    ax.semilogy(ts["t"][1:], np.maximum(ts["kinetic_energy"][1:], 1e-6), color="C3",
+                lw=0.8, label="kinetic energy (J/m)")
+    ax.set_ylabel("kinetic energy (J/m)")
+    a1.legend(fontsize=7, loc="center right")
+    ax.legend(fontsize=7, loc="lower right")
+    a1.grid(alpha=0.3)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def _reflected_bore(h1, u1, g):
+    """dam_break_wall.reflected_bore (the jump conditions of a stream of depth h1 and speed
+    u1 brought to rest by a wall: h1 (u1 + c) = h2 c, h1 (u1 + c)² + g h1²/2 = h2 c² +
+    g h2²/2), imported from the study beside this one."""
+    import sys
+    here = str(Path(__file__).resolve().parent)
+    if here not in sys.path:
+        sys.path.insert(0, here)
+    from dam_break_wall import reflected_bore
+    return reflected_bore(h1, u1, g)
+
+
+def bore_in_profile(s, h, u, s_wall, h2_span=0.1, ahead=(0.04, 0.14), smooth=5):
+    """The bore in one depth profile upstream of a wall (column centres s, depth h, depth-mean
+    velocity u; the wall's upstream face at s_wall): ``(s_b, h1, u1, h2)`` or None.
+
+    h2 is the depth of the pile against the wall, the mean over the ``h2_span`` (m) before
+    the face (five columns of 2 cm: the mean of a surface jagged column to column is its
+    level); the bore is where the depth, smoothed over ``smooth`` columns (the deposit's
+    surface is jagged at the scale of a cell) and read from the wall upstream, first falls
+    below the mid-level of the pile and the stream, (h1 + h2)/2 — read upstream from the
+    pile rather than down-slope from the inlet, so a thin stream on the incline does not
+    count; h1 and u1 are the means over ``ahead`` (m) upstream of that point, iterated to a
+    fixed point from h1 = 0."""
+    hs = np.convolve(np.nan_to_num(h), np.ones(smooth) / smooth, "same")
+    us = np.nan_to_num(u)
+    before = s < s_wall
+    pile = before & (s > s_wall - h2_span)
+    if not pile.any():
+        return None
+    h2 = float(np.mean(np.nan_to_num(h)[pile]))
+    idx = np.flatnonzero(before)[::-1]                  # from the wall upstream
+    h1, s_b = 0.0, None
+    for _ in range(20):
+        level = 0.5 * (h1 + h2)
+        below = idx[hs[idx] < level]
+        if not len(below):
+            return None
+        k = below[0]                                    # first column below the level
+        if k + 1 >= len(s):
+            return None
+        # interpolate between column k (below) and k + 1 (above)
+        s_new = float(s[k] + (level - hs[k]) / (hs[k + 1] - hs[k]) * (s[k + 1] - s[k]))
+        a = (s >= s_new - ahead[1]) & (s <= s_new - ahead[0])
+        if not a.any():
+            return None
+        h1_new = float(np.nan_to_num(h)[a].mean())
+        u1 = float(us[a].mean())
+        if s_b is not None and abs(s_new - s_b) < 1e-9 and abs(h1_new - h1) < 1e-12:
+            break
+        s_b, h1 = s_new, h1_new
+    return s_b, h1, u1, h2
+
+
+def analyse_bore(run_dir: Path, t_from: float | None = None, fit_span: float = 0.2) -> dict:
+    """The bore a wall across the run-out reflects up the chute (cases/curved/
+    chute-runout-wall.toml): at every output time after the front reached the wall, the
+    bore of :func:`bore_in_profile`; its speed c (up-slope), the least-squares slope of its
+    position over ``fit_span`` (s) centred on each time; the jump conditions' (h2, c) of the
+    local upstream state (h1, u1) with g cos ζ at the bore; the force on the wall against
+    the hydrostatic thrust ρ g h_w²/2 of the depth in the column before the face."""
+    run = RunDirectory(run_dir)
+    case = run.case
+    bed = bed_curve_of(case.geometry)
+    g, rho = case.geometry.gravity, case.material.density
+    s_wall = case.walls.positions[0]
+    p, ts = run.profiles, run.timeseries
+    times = np.unique(p["t"])
+    cols = np.unique(p["x"])
+    F = ts["wall1_force_normal_N_per_m"]
+    hit = float(ts["t"][np.flatnonzero(np.nan_to_num(F) > 1.0)[0]])
+    t_from = hit + 0.1 if t_from is None else t_from
+    rows = []
+    for t in times:
+        if t < t_from - 1e-9:
+            continue
+        sel = p["t"] == t
+        found = bore_in_profile(cols, p["h"][sel], p["u_mean"][sel], s_wall)
+        if found is None:
+            continue
+        s_b, h1, u1, h2 = found
+        if s_b <= cols[0] + 0.2 or h1 <= 1e-3 or u1 <= 0:
+            break                          # the bore has reached the feeding stream's end
+        g_n = g * math.cos(math.radians(float(bed.inclination_deg_at(np.array([s_b]))[0])))
+        h2_jump, c_jump = _reflected_bore(h1, u1, g_n)
+        rows.append((t, s_b, h1, u1, h2, h2_jump, c_jump))
+    track = np.array(rows)
+    speed = np.full(len(track), np.nan)
+    for i, t in enumerate(track[:, 0]):
+        w = np.abs(track[:, 0] - t) <= 0.5 * fit_span + 1e-9
+        if w.sum() >= 3:
+            speed[i] = -np.polyfit(track[w, 0], track[w, 1], 1)[0]
+    k_w = int(np.searchsorted(cols, s_wall)) - 1               # the column before the face
+    h_wall = np.array([np.nan_to_num(p["h"][p["t"] == t])[k_w] for t in times])
+    kp = int(np.nanargmax(F))
+    return dict(s_wall=s_wall, hit=hit, track=track, speed=speed, times=times,
+                h_wall=h_wall, hydrostatic=rho * g * h_wall ** 2 / 2,
+                peak_force=float(F[kp]), peak_time=float(ts["t"][kp]),
+                final_force=float(F[-1]), final_tangential=float(
+                    ts["wall1_force_tangential_N_per_m"][-1]),
+                final_hydrostatic=float(rho * g * h_wall[-1] ** 2 / 2),
+                final_h_wall=float(h_wall[-1]), t_end=float(times[-1]))
+
+
+def bore_figure(run_dir: Path, bore: dict, out: Path) -> Path:
+    """Three panels: depth profiles before the wall with the bore marked; the bore's
+    position and speed against the jump conditions' speed of the local upstream state; the
+    force on the wall against ρ g h_w²/2."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    run = RunDirectory(run_dir)
+    p, ts = run.profiles, run.timeseries
+    tr = bore["track"]
+    fig, (a0, a1, a2) = plt.subplots(3, 1, figsize=(8, 9), layout="constrained")
+    times = bore["times"]
+    show = tr[np.linspace(0, len(tr) - 1, min(5, len(tr))).astype(int), 0] if len(tr) else []
+    for t, c in zip(list(show) + [times[-1]], ["C0", "C1", "C2", "C3", "C4", "k"]):
+        sel = np.isclose(p["t"], t)
+        a0.plot(p["x"][sel], p["h"][sel], color=c, lw=0.9, label=f"t = {t:.2f} s")
+        k = np.flatnonzero(np.isclose(tr[:, 0], t)) if len(tr) else []
+        if len(k):
+            a0.axvline(tr[k[0], 1], color=c, ls=":", lw=0.8)
+    a0.axvspan(bore["s_wall"], bore["s_wall"] + 0.02, color="0.5")
+    a0.set_xlim(0.8, bore["s_wall"] + 0.1)
+    a0.set(xlabel="s (m)", ylabel="depth h (m)",
+           title="depth before the wall (dotted: the bore, where h falls to (h1 + h2)/2)")
+    a0.legend(fontsize=7, ncol=3)
+    a1.plot(tr[:, 0], tr[:, 1], "o-", ms=3, label="bore position s_b (m)")
+    a1.set(xlabel="t (s)", ylabel="s_b (m)")
+    ax = a1.twinx()
+    ax.plot(tr[:, 0], bore["speed"], "s", ms=3, color="C1", label="bore speed, femchute")
+    ax.plot(tr[:, 0], tr[:, 6], "--", color="C2", label="jump conditions of (h1, u1)")
+    ax.set_ylabel("speed up-slope (m/s)")
+    a1.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="lower left")
+    a2.plot(ts["t"], ts["wall1_force_normal_N_per_m"], label="normal force on the wall")
+    a2.plot(ts["t"], ts["wall1_force_tangential_N_per_m"], lw=0.8,
+            label="tangential force")
+    a2.plot(times, bore["hydrostatic"], "--", label=r"$\rho g h_w^2/2$ of the depth at the face")
+    a2.set(xlabel="t (s)", ylabel="force (N/m)")
+    a2.legend(fontsize=7)
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
 def wall_force_figure(run_dir: Path, out: Path) -> Path:
     """The force per metre width on each wall of a run over time (timeseries.csv): normal
     (along the bed) and tangential (normal to it), N/m."""
@@ -131,7 +415,23 @@ def main(argv=None) -> int:
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("--wall-figure", type=Path, default=None,
                     help="write the force on the run's walls over time to this PNG")
+    ap.add_argument("--chute", action="store_true",
+                    help="a silo-fed chute run to rest (inflow.duration): the deposit, "
+                         "run-out, time to stop and dead zone instead of the travel angle")
+    ap.add_argument("--dead-window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
+                    help="--chute: the window (s) of the dead zone (default: the last 0.3 s "
+                         "before the gate closes)")
+    ap.add_argument("--figure", type=Path, default=None,
+                    help="--chute: write the deposit figure to this PNG")
+    ap.add_argument("--bore", action="store_true",
+                    help="a chute against a wall across the run-out: the reflected bore "
+                         "against the jump conditions and the force on the wall "
+                         "(--figure: its figure)")
     args = ap.parse_args(argv)
+    if args.bore:
+        return _main_bore(args)
+    if args.chute:
+        return _main_chute(args)
     r = analyse(args.run_dir)
     print(f"tan delta = {r['tan_delta']:.4f}")
     print(f"femchute centre of mass: H = {r['H']:.4f} m, L = {r['L']:.4f} m, "
@@ -145,6 +445,64 @@ def main(argv=None) -> int:
           f"of {d['material_area']:.4g} m^2, columns s = {d['s_range']}")
     if args.wall_figure is not None:
         print(f"wrote {wall_force_figure(args.run_dir, args.wall_figure)}")
+    return 0
+
+
+def _main_bore(args) -> int:
+    b = analyse_bore(args.run_dir)
+    print(f"wall at s = {b['s_wall']} m: force from t = {b['hit']:.3f} s, peak "
+          f"{b['peak_force']:.1f} N/m at {b['peak_time']:.3f} s; at t = {b['t_end']:.2f} s "
+          f"{b['final_force']:.1f} N/m (tangential {b['final_tangential']:.1f}) against "
+          f"rho g h_w^2/2 = {b['final_hydrostatic']:.1f} N/m (h_w = {b['final_h_wall']:.4f} m)")
+    print("| t (s) | bore s_b (m) | h1 (m) | u1 (m/s) | h2 (m) | h2 jump (m) | speed (m/s) "
+          "| c jump (m/s) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for row, c in zip(b["track"], b["speed"]):
+        t, sb, h1, u1, h2, h2j, cj = row
+        print(f"| {t:.2f} | {sb:.3f} | {h1:.4f} | {u1:.3f} | {h2:.4f} | {h2j:.4f} | "
+              f"{c:.3f} | {cj:.3f} |")
+    if args.figure is not None:
+        print(f"wrote {bore_figure(args.run_dir, b, args.figure)}")
+    return 0
+
+
+def _fmt_range(r) -> str:
+    return "none" if r is None else f"{r[0]:.3f}..{r[1]:.3f}"
+
+
+def _main_chute(args) -> int:
+    c = analyse_chute(args.run_dir)
+    print(f"gate closes at {c['closes_at']} s; stopped by {c['stopped_by']} at t = "
+          f"{c['stop_time']} s (kinetic energy {c['ke_end']:.4g} of peak {c['ke_peak']:.4g} "
+          f"J/m); front within 1 cm of its final position from t = {c['t_front']:.3f} s")
+    print(f"mass: inflow {c['inflow']:.6g}, in domain {c['in_domain']:.6g}, outflow "
+          f"{c['outflow']:.3g} m^2")
+    print(f"deposit: s = {c['rear']:.3f} .. {c['front_profile']:.3f} m (h > 1 mm; material "
+          f"anywhere from s = {c['wet_rear']:.3f} m), markers' "
+          f"front {c['front']:.4f} m = {c['runout_past_bend']:.4f} m past the end of the bend "
+          f"(s = {c['s_bend_end']:.4f} m), {c['horizontal_front']:.4f} m horizontally from the "
+          f"gate; largest depth {c['h_max']:.4f} m at s = {c['s_h_max']:.3f} m; volume "
+          f"{c['volume']:.5f} m^2 (logical), {c['area']:.5f} m^2 (physical)")
+    closes, end = c["closes_at"], c["t_end"]
+    if args.dead_window:
+        windows = [tuple(args.dead_window)]
+    else:     # the material that stopped for good: slow from t0 to the end, for several t0
+        windows = [(t0, end) for t0 in (closes - 0.2, closes, closes + 0.25, closes + 0.5,
+                                        closes + 1.0) if t0 < end]
+    dead = None
+    for t0, t1 in windows:
+        for thr in (0.02, 0.05, 0.1):
+            d = dead_zone_over(args.run_dir, t0, t1, thr)
+            if thr == 0.05 and (dead is None or abs(t0 - closes) < 1e-9):
+                dead = d
+            print(f"dead zone |u| < {thr} m/s over {d['t0']:.2f}-{d['t1']:.2f} s "
+                  f"({d['outputs']} outputs): {d['area']:.4g} m^2, columns s = "
+                  f"{_fmt_range(d['s_range'])}, up to n = {d['n_max']:.3f} m")
+    d = dead_zone(args.run_dir, 0.01)
+    print(f"at rest (t = {d['t']:.2f} s): slower than 0.01 m/s {d['area']:.4g} of "
+          f"{d['material_area']:.4g} m^2")
+    if args.figure is not None:
+        print(f"wrote {chute_deposit_figure(args.run_dir, args.figure, dead=dead)}")
     return 0
 
 
