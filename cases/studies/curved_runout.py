@@ -188,7 +188,7 @@ def _masked(bed, s, h):
     return np.where(np.isnan(h), np.nan, xi), np.where(np.isnan(h), np.nan, eta)
 
 
-def chute_deposit_figure(run_dir: Path, out: Path, times=(0.5, 1.0, 1.5, 2.0),
+def chute_deposit_figure(run_dir: Path, out: Path, times=(1.0, 1.5, 2.0, 2.5),
                          dead=None) -> Path:
     """The chute from release to deposit in the physical plane: the surface at ``times``
     (s) and at rest, the bed, the dead zone's cells (``dead``: :func:`dead_zone_over`);
@@ -234,6 +234,10 @@ def chute_deposit_figure(run_dir: Path, out: Path, times=(0.5, 1.0, 1.5, 2.0),
     ax.semilogy(ts["t"][1:], np.maximum(ts["kinetic_energy"][1:], 1e-6), color="C3",
                 lw=0.8, label="kinetic energy (J/m)")
     ax.set_ylabel("kinetic energy (J/m)")
+    ax.set_ylim(1e-2, 2e3)
+    f = case.time.stop_kinetic_energy
+    if f is not None:
+        ax.axhline(f * np.nanmax(ts["kinetic_energy"]), color="C3", ls=":", lw=0.8)
     a1.legend(fontsize=7, loc="center right")
     ax.legend(fontsize=7, loc="lower right")
     a1.grid(alpha=0.3)
@@ -423,11 +427,26 @@ def main(argv=None) -> int:
                          "before the gate closes)")
     ap.add_argument("--figure", type=Path, default=None,
                     help="--chute: write the deposit figure to this PNG")
+    ap.add_argument("--markers", action="store_true",
+                    help="the jagged deposit: the markers of the last checkpoint column by "
+                         "column (kernel, count and highest-marker depths, packing)")
     ap.add_argument("--bore", action="store_true",
                     help="a chute against a wall across the run-out: the reflected bore "
                          "against the jump conditions and the force on the wall "
                          "(--figure: its figure)")
     args = ap.parse_args(argv)
+    if args.markers:
+        m = marker_surface(args.run_dir)
+        print(f"t = {m['t']:.2f} s, {m['markers']} markers; columns s = "
+              f"{m['s_range'][0]:.3f}..{m['s_range'][1]:.3f} m ({m['columns']}), mean depth "
+              f"{m['mean_depth']:.4f} m")
+        print(f"jaggedness (rms of h_i - (h_i-1 + h_i+1)/2): kernel depth "
+              f"{m['jag_kernel']:.4f} m, count depth {m['jag_count']:.4f} m, highest marker "
+              f"{m['jag_top']:.4f} m")
+        print(f"markers per column {m['count_mean']:.1f} +- {m['count_std']:.1f}; packing "
+              f"N a/(h_top ds) {m['packing_mean']:.3f} +- {m['packing_std']:.3f} (range "
+              f"{m['packing_range'][0]:.2f}..{m['packing_range'][1]:.2f})")
+        return 0
     if args.bore:
         return _main_bore(args)
     if args.chute:
@@ -466,6 +485,51 @@ def _main_bore(args) -> int:
     return 0
 
 
+def marker_surface(run_dir: Path, s_range=None) -> dict:
+    """The jagged deposit: the markers of the run's last checkpoint (checkpoint.npz, the state
+    at the end) column by column over ``s_range`` (m; default the wet columns on the last
+    incline, past the last bend): the hat-kernel depth h of profiles.csv, the count depth
+    N a/Δs, the depth of the highest marker (plus half a marker spacing, the top of its
+    parcel) and the markers' packing N a/(h_top Δs) (1 for the seeding lattice); the
+    jaggedness of each surface, the rms of h_i − (h_{i−1} + h_{i+1})/2."""
+    from femchute.checkpoint import read_checkpoint
+    run = RunDirectory(run_dir)
+    case = run.case
+    _, tree = read_checkpoint(Path(run_dir) / "checkpoint.npz")
+    mk = tree["sim"]["surface"]["markers"]
+    pos, a = np.asarray(mk["positions"]), float(mk["area"])
+    nx, L = case.mesh.nx, case.geometry.length
+    ds = L / nx
+    k = case.mesh.markers_per_cell
+    dn = case.geometry.height / case.mesh.nz / k
+    i = np.minimum((pos[:, 0] / ds).astype(int), nx - 1)
+    count = np.bincount(i, minlength=nx)
+    top = np.zeros(nx)
+    np.maximum.at(top, i, pos[:, 1] + 0.5 * dn)
+    p = run.profiles
+    last = p["t"] == np.unique(p["t"])[-1]
+    s, h = p["x"][last], np.nan_to_num(p["h"][last])
+    if s_range is None:
+        arcs = bed_curve_of(case.geometry).arcs()
+        s0 = arcs[-1][1] if arcs else 0.0
+        wet = np.flatnonzero((h > 0.02) & (s > s0))
+        s_range = (float(s[wet[1]]), float(s[wet[-2]]))
+    cols = (s >= s_range[0]) & (s <= s_range[1])
+    count_depth = count * a / ds
+    packing = np.where(top > 0, count_depth / np.maximum(top, 1e-300), np.nan)
+
+    def jag(y):
+        return float(np.sqrt(np.mean((y[1:-1] - 0.5 * (y[:-2] + y[2:]))[cols[1:-1]] ** 2)))
+    return dict(t=float(np.unique(p["t"])[-1]), s_range=s_range, columns=int(cols.sum()),
+                markers=len(pos), jag_kernel=jag(h), jag_count=jag(count_depth),
+                jag_top=jag(top), mean_depth=float(h[cols].mean()),
+                packing_mean=float(np.nanmean(packing[cols])),
+                packing_std=float(np.nanstd(packing[cols])),
+                packing_range=(float(np.nanmin(packing[cols])),
+                               float(np.nanmax(packing[cols]))),
+                count_std=float(np.std(count[cols])), count_mean=float(np.mean(count[cols])))
+
+
 def _fmt_range(r) -> str:
     return "none" if r is None else f"{r[0]:.3f}..{r[1]:.3f}"
 
@@ -487,14 +551,14 @@ def _main_chute(args) -> int:
     if args.dead_window:
         windows = [tuple(args.dead_window)]
     else:     # the material that stopped for good: slow from t0 to the end, for several t0
-        windows = [(t0, end) for t0 in (closes - 0.2, closes, closes + 0.25, closes + 0.5,
-                                        closes + 1.0) if t0 < end]
+        windows = [(t0, end) for t0 in (closes, closes + 0.5, closes + 0.75, closes + 1.0,
+                                        closes + 1.5) if t0 < end]
     dead = None
     for t0, t1 in windows:
         for thr in (0.02, 0.05, 0.1):
             d = dead_zone_over(args.run_dir, t0, t1, thr)
-            if thr == 0.05 and (dead is None or abs(t0 - closes) < 1e-9):
-                dead = d
+            if thr == 0.05 and dead is None and d["area"] > 0:
+                dead = d                # the figure's: the earliest window with a dead zone
             print(f"dead zone |u| < {thr} m/s over {d['t0']:.2f}-{d['t1']:.2f} s "
                   f"({d['outputs']} outputs): {d['area']:.4g} m^2, columns s = "
                   f"{_fmt_range(d['s_range'])}, up to n = {d['n_max']:.3f} m")
