@@ -36,18 +36,18 @@ def test_the_centre_of_mass_of_a_uniform_layer_on_a_straight_bed():
 
 
 def test_the_bore_tracker_finds_a_known_bore_in_a_jagged_profile():
-    """A stream h1 = 0.04 m at u1 = 1 m/s meeting a pile h2 = 0.15 m at s = 1.5 m before a
-    wall at 1.9 m, on 2 cm columns, the pile's surface jagged by ±1 cm column to column (the
-    deposit of cases/curved/chute-runout.toml): the tracker's smoothing over five columns
-    takes the sawtooth out, so it finds the bore within one column (2 cm); h2, the mean of
-    the five columns before the wall, is within one unbalanced jag of the five, 0.01/5 m, and
-    h1, u1 are exact (the stream is flat)."""
+    """A stream h1 = 0.04 m at u1 = 1 m/s meeting a pile h2 = 0.15 m at rest at s = 1.5 m
+    before a wall at 1.9 m, on 2 cm columns, the pile's surface jagged by ±1 cm column to
+    column (the deposit of cases/curved/chute-runout.toml): the velocity falls from 1 to 0
+    between the columns at 1.49 and 1.51 m, so u1/2 is crossed half-way, at 1.50 m exactly;
+    h1, u1 are exact (the stream is flat) and h2, the mean of 18 columns of the sawtooth from
+    1.54 m to the wall, is its level exactly."""
     import numpy as np
     from curved_runout import bore_in_profile
     s = (np.arange(150) + 0.5) * 0.02
     h = np.where(s < 1.5, 0.04, 0.15 + 0.01 * (-1.0) ** np.arange(150))
     u = np.where(s < 1.5, 1.0, 0.0)
     s_b, h1, u1, h2 = bore_in_profile(s, h, u, 1.9)
-    assert abs(s_b - 1.5) < 0.02
+    assert s_b == pytest.approx(1.5, abs=1e-12)
     assert (h1, u1) == pytest.approx((0.04, 1.0), abs=1e-12)
-    assert abs(h2 - 0.15) <= 0.01 / 5 + 1e-12
+    assert h2 == pytest.approx(0.15, abs=1e-12)

@@ -258,46 +258,48 @@ def _reflected_bore(h1, u1, g):
     return reflected_bore(h1, u1, g)
 
 
-def bore_in_profile(s, h, u, s_wall, h2_span=0.1, ahead=(0.04, 0.14), smooth=5):
-    """The bore in one depth profile upstream of a wall (column centres s, depth h, depth-mean
+def bore_in_profile(s, h, u, s_wall, ahead=(0.04, 0.14), behind=0.04):
+    """The bore in one profile upstream of a wall (column centres s, depth h, depth-mean
     velocity u; the wall's upstream face at s_wall): ``(s_b, h1, u1, h2)`` or None.
 
-    h2 is the depth of the pile against the wall, the mean over the ``h2_span`` (m) before
-    the face (five columns of 2 cm: the mean of a surface jagged column to column is its
-    level); the bore is where the depth, smoothed over ``smooth`` columns (the deposit's
-    surface is jagged at the scale of a cell) and read from the wall upstream, first falls
-    below the mid-level of the pile and the stream, (h1 + h2)/2 — read upstream from the
-    pile rather than down-slope from the inlet, so a thin stream on the incline does not
-    count; h1 and u1 are the means over ``ahead`` (m) upstream of that point, iterated to a
-    fixed point from h1 = 0."""
-    hs = np.convolve(np.nan_to_num(h), np.ones(smooth) / smooth, "same")
-    us = np.nan_to_num(u)
-    before = s < s_wall
-    pile = before & (s > s_wall - h2_span)
-    if not pile.any():
+    Across a bore that stops a stream the velocity falls from u1 to 0 as the depth rises from
+    h1 to h2, so the point where ū, read from the wall upstream, first rises to u1/2 marks it
+    as well as the depth's mid-level (h1 + h2)/2 of dam_break_wall.py; the velocity is used
+    because on the run-out the depth is jagged at the scale of a cell and the velocity is not
+    (docs/validation.md, "The jagged deposit").  h1 and u1 are the means over ``ahead`` (m)
+    upstream of that point, iterated to a fixed point (from u1 the largest ū within 0.6 m of
+    the wall); h2 is the mean depth from ``behind`` (m) downstream of it to the face."""
+    hs, us = np.nan_to_num(h), np.nan_to_num(u)
+    idx = np.flatnonzero(s < s_wall)[::-1]              # from the wall upstream
+    near = (s < s_wall) & (s > s_wall - 0.6)
+    if not near.any():
         return None
-    h2 = float(np.mean(np.nan_to_num(h)[pile]))
-    idx = np.flatnonzero(before)[::-1]                  # from the wall upstream
-    h1, s_b = 0.0, None
-    for _ in range(20):
-        level = 0.5 * (h1 + h2)
-        below = idx[hs[idx] < level]
-        if not len(below):
+    u1, s_b, h1 = float(us[near].max()), None, 0.0
+    for _ in range(50):
+        level = 0.5 * u1
+        up = idx[us[idx] >= level]
+        if not len(up) or up[0] + 1 >= len(s):
             return None
-        k = below[0]                                    # first column below the level
-        if k + 1 >= len(s):
-            return None
-        # interpolate between column k (below) and k + 1 (above)
-        s_new = float(s[k] + (level - hs[k]) / (hs[k + 1] - hs[k]) * (s[k + 1] - s[k]))
+        k = up[0]                    # the first column (from the wall) at or above the level
+        s_new = float(s[k] + (us[k] - level) / (us[k] - us[k + 1]) * (s[k + 1] - s[k]))
         a = (s >= s_new - ahead[1]) & (s <= s_new - ahead[0])
         if not a.any():
             return None
-        h1_new = float(np.nan_to_num(h)[a].mean())
-        u1 = float(us[a].mean())
-        if s_b is not None and abs(s_new - s_b) < 1e-9 and abs(h1_new - h1) < 1e-12:
+        u1_new, h1 = float(us[a].mean()), float(hs[a].mean())
+        if s_b is not None and abs(s_new - s_b) < 1e-9 and abs(u1_new - u1) < 1e-12:
             break
-        s_b, h1 = s_new, h1_new
+        s_b, u1 = s_new, u1_new
+    b = (s >= s_b + behind) & (s < s_wall)
+    h2 = float(hs[b].mean()) if b.any() else float(hs[idx[0]])
     return s_b, h1, u1, h2
+
+
+def pile_velocity(s, h, u, s_b, s_wall, behind=0.04):
+    """The depth-weighted mean velocity of the pile between the bore s_b (+ ``behind``) and
+    the wall, ∫ h ū ds / ∫ h ds (m/s): zero for the jump conditions' pile at rest."""
+    hs, us = np.nan_to_num(h), np.nan_to_num(u)
+    b = (s >= s_b + behind) & (s < s_wall)
+    return float(np.sum(hs[b] * us[b]) / np.sum(hs[b])) if b.any() and hs[b].sum() > 0 else 0.0
 
 
 def analyse_bore(run_dir: Path, t_from: float | None = None, fit_span: float = 0.2) -> dict:
@@ -331,7 +333,11 @@ def analyse_bore(run_dir: Path, t_from: float | None = None, fit_span: float = 0
             break                          # the bore has reached the feeding stream's end
         g_n = g * math.cos(math.radians(float(bed.inclination_deg_at(np.array([s_b]))[0])))
         h2_jump, c_jump = _reflected_bore(h1, u1, g_n)
-        rows.append((t, s_b, h1, u1, h2, h2_jump, c_jump))
+        u2 = pile_velocity(cols, p["h"][sel], p["u_mean"][sel], s_b, s_wall)
+        # mass across the bore with the run's own depths and a moving pile:
+        # h1 (u1 + c) = h2 (u2 + c)
+        c_mass = (h1 * u1 - h2 * u2) / (h2 - h1) if h2 > h1 else float("nan")
+        rows.append((t, s_b, h1, u1, h2, h2_jump, c_jump, u2, c_mass))
     track = np.array(rows)
     speed = np.full(len(track), np.nan)
     for i, t in enumerate(track[:, 0]):
@@ -372,7 +378,7 @@ def bore_figure(run_dir: Path, bore: dict, out: Path) -> Path:
     a0.axvspan(bore["s_wall"], bore["s_wall"] + 0.02, color="0.5")
     a0.set_xlim(0.8, bore["s_wall"] + 0.1)
     a0.set(xlabel="s (m)", ylabel="depth h (m)",
-           title="depth before the wall (dotted: the bore, where h falls to (h1 + h2)/2)")
+           title="depth before the wall (dotted: the bore, where the mean velocity is u1/2)")
     a0.legend(fontsize=7, ncol=3)
     a1.plot(tr[:, 0], tr[:, 1], "o-", ms=3, label="bore position s_b (m)")
     a1.set(xlabel="t (s)", ylabel="s_b (m)")
@@ -474,12 +480,12 @@ def _main_bore(args) -> int:
           f"{b['final_force']:.1f} N/m (tangential {b['final_tangential']:.1f}) against "
           f"rho g h_w^2/2 = {b['final_hydrostatic']:.1f} N/m (h_w = {b['final_h_wall']:.4f} m)")
     print("| t (s) | bore s_b (m) | h1 (m) | u1 (m/s) | h2 (m) | h2 jump (m) | speed (m/s) "
-          "| c jump (m/s) |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| c jump (m/s) | pile u2 (m/s) | c mass (m/s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for row, c in zip(b["track"], b["speed"]):
-        t, sb, h1, u1, h2, h2j, cj = row
+        t, sb, h1, u1, h2, h2j, cj, u2, cm = row
         print(f"| {t:.2f} | {sb:.3f} | {h1:.4f} | {u1:.3f} | {h2:.4f} | {h2j:.4f} | "
-              f"{c:.3f} | {cj:.3f} |")
+              f"{c:.3f} | {cj:.3f} | {u2:.3f} | {cm:.3f} |")
     if args.figure is not None:
         print(f"wrote {bore_figure(args.run_dir, b, args.figure)}")
     return 0
