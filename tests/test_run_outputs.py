@@ -17,7 +17,8 @@ VERIFICATION = sorted(p for p in (ROOT / "cases" / "verification").glob("*.toml"
                       if not p.name.startswith("fd-"))
 
 
-#: the columns a release adds to timeseries.csv (docs/outputs.md)
+#: the columns a release, and a chute from a finite silo (inflow.duration), add to
+#: timeseries.csv (docs/outputs.md)
 RELEASE_COLUMNS = ("x_front", "h_max", "kinetic_energy")
 
 
@@ -33,7 +34,10 @@ def check_run_directory(out: Path, finished=True):
     assert header(out / "profiles.csv") == PROFILE_COLUMNS
     assert header(out / "stations.csv") == STATION_COLUMNS
     run = RunDirectory(out)
-    columns = TIMESERIES_COLUMNS + (RELEASE_COLUMNS if run.case.kind == "release" else ())
+    case = run.case
+    finite_silo = case.kind == "chute" and case.inflow.duration is not None
+    columns = TIMESERIES_COLUMNS + (RELEASE_COLUMNS if case.kind == "release" or finite_silo
+                                    else ())
     assert header(out / "timeseries.csv") == columns
     summary = check_summary(run.summary)
     assert summary["solver"] == "femchute-fem"
