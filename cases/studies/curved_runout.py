@@ -155,10 +155,12 @@ def analyse_chute(run_dir: Path, h_min: float = 1e-3, front_tolerance: float = 0
     ds = np.diff(np.unique(p["x"]))[0]
     kappa = bed.curvature(s)
     front_s = float(s[wet].max())
-    k_f = int(np.flatnonzero(wet)[-1])          # the deposit: the wet run ending at the front
-    k_r = k_f
-    while k_r > 0 and wet[k_r - 1]:
+    k_f = int(np.flatnonzero(wet)[-1])          # the deposit: the wet run ending at the front,
+    k_r = k_f                                   # across dry gaps of up to two columns
+    while k_r > 0 and wet[max(k_r - 3, 0):k_r].any():
         k_r -= 1
+    while not wet[k_r]:
+        k_r += 1
     x_front = ts["x_front"]
     final = float(x_front[-1])
     moving = np.flatnonzero(np.abs(x_front - final) > front_tolerance)
