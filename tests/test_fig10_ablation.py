@@ -82,3 +82,41 @@ def test_paper_curve_and_fit(abl):
     assert abl.rms_paper(vals) == pytest.approx(0.0, abs=1e-15)
     f = abl.fit(vals)
     assert (f["a"], f["b"], f["n"]) == pytest.approx((0.19, 0.38, 1.3), rel=1e-6)
+
+
+def test_graded_mesh_is_the_convergence_study_level(abl):
+    """--mesh-case CASE --level 2 lays on every FEM set exactly the mesh of level 2 of
+    ``femchute converge CASE --ratio 1.5`` (112 × 27); the fine set is level 3, the FD set
+    stays uniform."""
+    from femchute.cases import load_case
+    from femchute.convergence import level_overrides
+    from femchute.grading import mesh_lines
+    mesh_case = ROOT / "cases" / "paper" / "coulomb-d25-graded-coarse.toml"
+    g = abl.GradedMesh(mesh_case, 2)
+    assert g.cells(2) == (112, 27) and g.cells(3) == (169, 40) and g.tag() == "112x27"
+    base = load_case(mesh_case)
+    ref = load_case(mesh_case, level_overrides(base, 112, 27))
+    ref_fine = load_case(mesh_case, level_overrides(base, 169, 40))
+    spec = abl.sets(graded=g)
+    for name, (case_path, ov, deltas, runner) in spec.items():
+        case = abl.resolved_case(name, case_path, ov, deltas[0])
+        if runner == "fd":
+            assert mesh_lines(case) == (None, None) and (case.mesh.nx, case.mesh.nz) == (32, 8)
+            continue
+        g.check(case)
+        want = ref_fine if name == "fine" else ref
+        for mine, theirs in zip(mesh_lines(case), mesh_lines(want)):
+            assert np.array_equal(mine, theirs)
+        assert case.mesh.markers_per_cell == want.mesh.markers_per_cell
+    # the gate tip z = h_in and the bed segment's end are grid lines
+    zs = mesh_lines(ref)[1]
+    assert np.isclose(zs, ref.inflow.height).any() and np.isclose(zs, 0.1).any()
+
+
+def test_graded_mesh_refuses_another_domain(abl):
+    from femchute.sweep import variant_case
+    g = abl.GradedMesh(ROOT / "cases" / "paper" / "coulomb-d25-graded-coarse.toml", 2)
+    case = variant_case(ROOT / "cases" / "paper" / "coulomb-d25.toml",
+                        [*g.overrides(), "inflow.height=0.12"], "x")
+    with pytest.raises(ValueError, match="inflow.height"):
+        g.check(case)

@@ -1,14 +1,35 @@
 """Fig. 10 ablation: where the offset of the channel-mean depth 𝓗/H comes from.
 
     python cases/studies/fig10_ablation.py run    [--out runs/fig10] [--only SET ...]
+                                                  [--deltas DEG ...]
                                                   [--fd-mesh 32x8] [--fine-mesh 150x37]
+                                                  [--mesh-case CASE --level K [--ratio R]]
+                                                  [--fd-out DIR]
     python cases/studies/fig10_ablation.py report [--out runs/fig10] [--json FILE]
-                                                  [--fd-mesh 32x8] [--fine-mesh 150x37]
+                                                  (and the same mesh options as run)
 
 One command reproduces it (sequentially, one simulation at a time, about 30 min of CPU)::
 
     OMP_NUM_THREADS=1 python cases/studies/fig10_ablation.py run && \\
         python cases/studies/fig10_ablation.py report
+
+On a graded mesh (issue 24, item 4: the converged mesh of the graded convergence study)::
+
+    G="--out runs/fig10-graded --mesh-case cases/paper/coulomb-d25-graded-coarse.toml \\
+       --level 2 --fd-out runs/fig10"
+    OMP_NUM_THREADS=1 python cases/studies/fig10_ablation.py run $G && \\
+        python cases/studies/fig10_ablation.py report $G
+
+``--mesh-case CASE --level K [--ratio 1.5]`` lays CASE's grading keys (breakpoints, ratios,
+markers per cell) over every FEM set's base case with nx, nz and the segments' cell counts of
+level K of ``femchute converge CASE --ratio 1.5`` (femchute.convergence.level_meshes and
+level_overrides, so level 2 of coulomb-d25-graded-coarse.toml is its convergence study's
+112 × 27 mesh); the fine set is level K + 1.  Every base case must have CASE's domain and
+inflow height (checked: the breakpoints z = h_in and the bed refinement are lengths).  The
+FD reference refuses graded meshes (verification/solver.py) and stays on the uniform
+--fd-mesh; ``--fd-out DIR`` takes its set from DIR (the uniform study's runs, reused when
+they are of exactly the resolved case, else run there).  ``run --deltas 15 25`` runs only
+those δ of each set.
 
 ``run`` runs the simulation sets below into ``OUT/<set>/d<δ>/`` (``OUT/fd-<mesh>/``,
 ``OUT/fine-<mesh>/`` for the two sets with a mesh option), one after the other in this
@@ -85,25 +106,88 @@ def _mesh(text: str) -> list[str]:
     return [f"mesh.nx={nx}", f"mesh.nz={nz}"]
 
 
-def sets(fd_mesh="32x8", fine_mesh="150x37") -> dict:
-    """name -> (base case, overrides, δ list, runner "fem"/"fd")."""
+def _toml_list(values) -> str:
+    return "[" + ",".join(repr(float(v)) for v in values) + "]"
+
+
+class GradedMesh:
+    """The graded mesh of a case file (its [mesh] grading keys) refined to level ``level`` as
+    ``femchute converge CASE --ratio RATIO`` refines it (femchute.convergence.level_meshes and
+    level_overrides: nx, nz scaled by ratioᵏ, each segment's cell count scaled with them,
+    breakpoints and ratios kept), as ``--set`` items to lay over the study's base cases.
+
+    The breakpoints are lengths in the mesh case's domain: every base case (and every δ) must
+    have its geometry and inflow height, which :meth:`check` asserts."""
+
+    GRADING_KEYS = ("x_breaks", "x_ratios", "z_breaks", "z_ratios")
+
+    def __init__(self, case_path, level: int, ratio: float = 1.5):
+        from femchute.cases import load_case
+        self.path = Path(case_path)
+        self.case = load_case(self.path)
+        self.level, self.ratio = int(level), float(ratio)
+        if self.level < 0:
+            raise ValueError(f"--level {level}: must be ≥ 0")
+
+    def cells(self, level: int) -> tuple[int, int]:
+        from femchute.convergence import level_meshes
+        m = self.case.mesh
+        return level_meshes(m.nx, m.nz, level + 1, self.ratio)[level]
+
+    def overrides(self, level: int | None = None) -> list[str]:
+        from femchute.convergence import level_overrides
+        level = self.level if level is None else level
+        m = self.case.mesh
+        out = [f"mesh.{k}={_toml_list(getattr(m, k))}" for k in self.GRADING_KEYS
+               if getattr(m, k)]
+        out.append(f"mesh.markers_per_cell={m.markers_per_cell}")
+        return out + level_overrides(self.case, *self.cells(level))
+
+    def tag(self, level: int | None = None) -> str:
+        nx, nz = self.cells(self.level if level is None else level)
+        return f"{nx}x{nz}"
+
+    def check(self, case) -> None:
+        """ValueError unless ``case`` has the mesh case's domain and inflow height (so the
+        breakpoints, the gate tip z = h_in and the refined x segment, sit where they were
+        put) and is graded."""
+        from femchute.grading import is_graded
+        mine, g = self.case, case
+        for what, a, b in (("geometry.length", mine.geometry.length, g.geometry.length),
+                           ("geometry.height", mine.geometry.height, g.geometry.height),
+                           ("inflow.height", mine.inflow.height, g.inflow.height)):
+            if a != b:
+                raise ValueError(f"{g.case.name}: {what} = {b:g}, the mesh case "
+                                 f"{self.path.name} has {a:g}: its breakpoints do not apply")
+        if not is_graded(g):
+            raise ValueError(f"{g.case.name}: the mesh overrides left it uniform")
+
+
+def sets(fd_mesh="32x8", fine_mesh="150x37", graded: GradedMesh | None = None) -> dict:
+    """name -> (base case, overrides, δ list, runner "fem"/"fd").  With ``graded`` every FEM
+    set runs on its mesh at its level and "fine" one level finer; the FD reference stays on
+    the uniform ``fd_mesh`` (it refuses graded meshes, verification/solver.py)."""
     default = PAPER / "coulomb-d25.toml"
     method = PAPER / "method" / "coulomb-d25.toml"
+    grid = graded.overrides() if graded else []
+    fine = graded.overrides(graded.level + 1) if graded else _mesh(fine_mesh)
     return {
-        "long": (default, [f"time.end={LONG_END}"], DELTAS, "fem"),
-        "check": (default, [], (25,), "fem"),
-        "method": (method, [], DELTAS, "fem"),
-        "uniform": (default, ["inflow.profile=uniform"], DELTAS, "fem"),
-        "whole": (default, ["discretisation.surface=whole-cell"], DELTAS, "fem"),
-        "fine": (default, _mesh(fine_mesh), FINE_DELTAS, "fem"),
+        "long": (default, [*grid, f"time.end={LONG_END}"], DELTAS, "fem"),
+        "check": (default, grid, (25,), "fem"),
+        "method": (method, grid, DELTAS, "fem"),
+        "uniform": (default, [*grid, "inflow.profile=uniform"], DELTAS, "fem"),
+        "whole": (default, [*grid, "discretisation.surface=whole-cell"], DELTAS, "fem"),
+        "fine": (default, fine, FINE_DELTAS, "fem"),
         "fd": (method, _mesh(fd_mesh), DELTAS, "fd"),
     }
 
 
-def set_dir(out: Path, name: str, fd_mesh: str, fine_mesh: str) -> Path:
-    """The directory of a set: OUT/<set>, the mesh appended for fd and fine (fd-32x8)."""
+def set_dir(out: Path, name: str, fd_mesh: str, fine_mesh: str, fd_out=None) -> Path:
+    """The directory of a set: OUT/<set>, the mesh appended for fd and fine (fd-32x8); the
+    fd set under ``fd_out`` when given (the uniform study's, reused by a graded one)."""
     mesh = {"fd": fd_mesh, "fine": fine_mesh}.get(name)
-    return Path(out) / (f"{name}-{mesh.lower()}" if mesh else name)
+    root = Path(fd_out) if (name == "fd" and fd_out) else Path(out)
+    return root / (f"{name}-{mesh.lower()}" if mesh else name)
 
 
 def resolved_case(set_name, base, overrides, delta):
@@ -200,6 +284,22 @@ def paper_curve(tan_delta):
     return a * np.power(tan_delta, n) + b
 
 
+# ------------------------------------------------------------------------------ layout
+def layout(args) -> tuple[dict, dict, dict, GradedMesh | None]:
+    """(sets, {set: directory}, {set: mesh label for the table}, graded mesh or None) of the
+    command line's --out, --fd-mesh, --fine-mesh, --mesh-case, --level, --ratio, --fd-out."""
+    graded = (GradedMesh(args.mesh_case, args.level, args.ratio) if args.mesh_case else None)
+    spec = sets(args.fd_mesh, args.fine_mesh, graded)
+    fine = graded.tag(graded.level + 1) if graded else args.fine_mesh
+    dirs = {name: set_dir(args.out, name, args.fd_mesh, fine, args.fd_out) for name in spec}
+    fd_label = args.fd_mesh.replace("x", " × ") + (" (uniform)" if graded else "")
+    labels = {"fd": fd_label, "fine": fine.replace("x", " × ") + (" graded" if graded else "")}
+    if graded:
+        here = graded.tag().replace("x", " × ")
+        labels.update({n: f"{here} graded" for n in spec if n not in labels})
+    return spec, dirs, labels, graded
+
+
 # ------------------------------------------------------------------------------ running
 def cmd_run(args) -> int:
     from femchute.estimate import check_work
@@ -207,17 +307,20 @@ def cmd_run(args) -> int:
     from femchute.sweep import reuse_verdict
     from verification.runner import run_fd
 
-    spec = sets(args.fd_mesh, args.fine_mesh)
+    spec, dirs, _, graded = layout(args)
     names = args.only or list(spec)
     todo = []
     for name in names:
         base, ov, deltas, runner = spec[name]
         for d in deltas:
+            if args.deltas and d not in args.deltas:
+                continue
             case = resolved_case(name, base, ov, d)
             if runner == "fem":
+                if graded:
+                    graded.check(case)
                 check_work(case, allow=args.yes)
-            todo.append((name, d, case, runner,
-                         set_dir(args.out, name, args.fd_mesh, args.fine_mesh) / f"d{d}"))
+            todo.append((name, d, case, runner, dirs[name] / f"d{d}"))
     failed = 0
     cpu0 = time.process_time()
     for name, d, case, runner, out in todo:
@@ -246,26 +349,32 @@ def cmd_run(args) -> int:
 
 
 # ------------------------------------------------------------------------------ report
-def collect(out: Path, fd_mesh="32x8", fine_mesh="150x37") -> dict:
-    """{row: {"label", "deltas": {δ: 𝓗/H}, "cpu": s}} from the finished runs under ``out``
-    (a run missing, unfinished or of another case is left out and named in "missing")."""
+def collect(spec: dict, dirs: dict, labels: dict | None = None) -> dict:
+    """{row: {"label", "deltas": {δ: 𝓗/H}, "cpu": s}} from the finished runs of the sets
+    ``spec`` in their directories ``dirs`` (:func:`layout`; a run missing, unfinished or of
+    another case is left out and named in "missing"); ``labels`` = {set: mesh} appended to
+    the rows' labels."""
     from femchute.rundir import RunDirectory
     from femchute.scales import Scales
     from femchute.sweep import reuse_verdict, run_scalars
-    spec = sets(fd_mesh, fine_mesh)
-    res = {"rows": {}, "missing": [], "checks": {}, "wall_s": {}}
+    labels = labels or {}
+    res = {"rows": {}, "missing": [], "checks": {}, "wall_s": {}, "active_set_unconverged": {}}
     runs = {}
     for name, (base, ov, deltas, _) in spec.items():
         for d in deltas:
-            path = set_dir(out, name, fd_mesh, fine_mesh) / f"d{d}"
+            path = dirs[name] / f"d{d}"
             verdict = reuse_verdict(path, resolved_case(name, base, ov, d))
             if verdict != "reuse":
                 res["missing"].append(f"{name} δ = {d}: "
                                       f"{'not run' if verdict == 'run' else verdict}")
                 continue
             runs[name, d] = RunDirectory(path)
+            summ = runs[name, d].summary
             res["wall_s"].setdefault(name, 0.0)
-            res["wall_s"][name] += float(runs[name, d].summary.get("wall_time_s", 0.0))
+            res["wall_s"][name] += float(summ.get("wall_time_s", 0.0))
+            if summ.get("active_set_unconverged_steps"):
+                res["active_set_unconverged"][f"{name} δ = {d}"] = \
+                    summ["active_set_unconverged_steps"]
     for key, (label, set_name, when, region) in ROWS.items():
         vals = {}
         for d in spec[set_name][2]:
@@ -274,9 +383,8 @@ def collect(out: Path, fd_mesh="32x8", fine_mesh="150x37") -> dict:
                 continue
             sc = Scales.of(r.case)
             vals[d] = row_value(r.profiles, sc.T, sc.L, sc.H, when, region)
-        mesh = {"fd": fd_mesh, "fine": fine_mesh}.get(set_name)
-        if mesh:
-            label += f", {mesh.replace('x', ' × ')}"
+        if set_name in labels:
+            label += f", {labels[set_name]}"
         res["rows"][key] = {"label": label, "set": set_name, "deltas": vals}
     # the inlet strip 0 ≤ x̂ ≤ 0.05 at t̂ = 2.2 of every set (what region 3a leaves out)
     res["inlet"] = {}
@@ -343,7 +451,14 @@ def table(res: dict) -> str:
 
 
 def cmd_report(args) -> int:
-    res = collect(Path(args.out), args.fd_mesh, args.fine_mesh)
+    spec, dirs, labels, graded = layout(args)
+    if not graded:          # the uniform study: only the two sets with a mesh option say it
+        labels = {k: v for k, v in labels.items() if k in ("fd", "fine")}
+    res = collect(spec, dirs, labels)
+    if graded:
+        print(f"mesh: {graded.path.name} level {graded.level} (ratio {graded.ratio:g}), "
+              f"{graded.tag().replace('x', ' × ')}; fine set level {graded.level + 1}; "
+              f"fd set {dirs['fd']}\n")
     print(table(res))
     if res["checks"]:
         c = res["checks"]
@@ -356,6 +471,10 @@ def cmd_report(args) -> int:
             print(f"  {name:8s} " + "  ".join(f"δ {d}: {v[d]:.3f}" for d in sorted(v)))
     print("\nwall time per set (s, summary.json): "
           + ", ".join(f"{k} {v:.0f}" for k, v in res["wall_s"].items()))
+    if res["active_set_unconverged"]:
+        print("steps whose stick active set ended at its iteration limit (summary.json "
+              "active_set_unconverged_steps): " + ", ".join(
+                  f"{k}: {v}" for k, v in res["active_set_unconverged"].items()))
     if res["missing"]:
         print("missing: " + "; ".join(res["missing"]))
     if args.json:
@@ -373,10 +492,24 @@ def main(argv=None) -> int:
         p = sub.add_parser(name)
         p.add_argument("--out", default="runs/fig10", help="directory of the run sets")
         p.add_argument("--fd-mesh", default="32x8", help="FD reference mesh NXxNZ")
-        p.add_argument("--fine-mesh", default="150x37", help="mesh of the 'fine' set NXxNZ")
+        p.add_argument("--fine-mesh", default="150x37", help="mesh of the 'fine' set NXxNZ "
+                       "(uniform study; with --mesh-case the fine set is level LEVEL + 1)")
+        p.add_argument("--mesh-case", metavar="CASE.toml",
+                       help="run every FEM set on this case's graded mesh refined to --level "
+                            "as `femchute converge CASE --ratio RATIO` refines it (the FD set "
+                            "stays on the uniform --fd-mesh)")
+        p.add_argument("--level", type=int, default=2,
+                       help="level of --mesh-case (0 = its own mesh; default 2)")
+        p.add_argument("--ratio", type=float, default=1.5,
+                       help="refinement ratio of the levels of --mesh-case (default 1.5)")
+        p.add_argument("--fd-out", metavar="DIR",
+                       help="directory holding the fd set (default --out), e.g. the uniform "
+                            "study's, whose FD runs a graded study reuses")
         if name == "run":
             p.add_argument("--only", nargs="*", choices=list(sets()),
                            help="sets to run, in this order (default all)")
+            p.add_argument("--deltas", nargs="*", type=int, metavar="DEG",
+                           help="run only these δ of each set (default all of the set's)")
             p.add_argument("--yes", action="store_true", help="pass femchute check's limits")
         else:
             p.add_argument("--json", help="also write the rows, fits and checks as JSON")
