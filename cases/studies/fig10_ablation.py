@@ -13,7 +13,7 @@ One command reproduces it (sequentially, one simulation at a time, about 30 min 
     OMP_NUM_THREADS=1 python cases/studies/fig10_ablation.py run && \\
         python cases/studies/fig10_ablation.py report
 
-On a graded mesh (issue 24, item 4: the converged mesh of the graded convergence study)::
+On a graded mesh (the converged mesh of the graded convergence study)::
 
     G="--out runs/fig10-graded --mesh-case cases/paper/coulomb-d25-graded-coarse.toml \\
        --level 2 --fd-out runs/fig10"
