@@ -55,7 +55,7 @@ class KineticEnergyStop:
         if out is not None and model.t < out.schedule.next_time * (1 - LANDING_RTOL):
             return                                  # not an output time
         s = model.surface
-        if getattr(s, "gate_open", False):
+        if s.gate_open:
             return                                  # a silo still feeding
         steps = s.kinetic_energy_window_steps
         if s.restart_kinetic_energy_window() < self.fraction * s.kinetic_energy_peak and steps:

@@ -308,7 +308,7 @@ class Simulation:
         if np.isfinite(self.x).all():
             self.surface.move(lambda pts: self._velocity_at(self.x, pts), dt)
         self._velocity_memo = None
-        if getattr(self.surface, "inlet_changed", False):   # a finite silo's gate closed
+        if self.surface.inlet_changed:          # a finite silo's gate closed
             self.surface.inlet_changed = False
             self.fixed, self.fixed_values = self._dirichlet_conditions()
         self.timings["markers"] = self.surface.wall_time
@@ -522,7 +522,7 @@ class Simulation:
         self.bed.load_state(st["bed"])
         self.stepper.load_state(st["stepper"])
         self.surface.load_state(st["surface"])
-        if getattr(self.surface, "closes_at", None) is not None:  # the gate's inlet conditions
+        if self.surface.closes_at is not None:  # the gate's inlet conditions
             self.fixed, self.fixed_values = self._dirichlet_conditions()
         self.surface.wall_time = self.timings["markers"]
         self.disc.load_cache_state(st["assembly_cache"])

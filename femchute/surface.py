@@ -39,6 +39,12 @@ class FreeSurface(ABC):
     moves_material: bool = False
     # the MarkerSet carrying the material (None: no markers; Simulation.markers reads it)
     markers: MarkerSet | None = None
+    #: a silo's gate: open while it feeds (SiloFedChute; the kinetic-energy stop waits for it
+    #: to close), the time it closes (s, None: never) and whether it has just closed (the
+    #: simulation then takes the new inlet conditions and clears it)
+    gate_open: bool = False
+    closes_at: float | None = None
+    inlet_changed: bool = False
 
     def __init__(self, grid: OverlayGrid):
         self.grid = grid
@@ -350,10 +356,10 @@ class MarkerTrackedSurface(FreeSurface):
         self.escaped_volume = state["escaped_volume"]
         self._flux_out = state["flux_out"]
         if self.tracks_kinetic_energy:
-            self.kinetic_energy = float(state.get("kinetic_energy", 0.0))
-            self.kinetic_energy_peak = float(state.get("kinetic_energy_peak", 0.0))
-            self.kinetic_energy_window = float(state.get("kinetic_energy_window", 0.0))
-            self.kinetic_energy_window_steps = int(state.get("kinetic_energy_window_steps", 1))
+            self.kinetic_energy = float(state["kinetic_energy"])
+            self.kinetic_energy_peak = float(state["kinetic_energy_peak"])
+            self.kinetic_energy_window = float(state["kinetic_energy_window"])
+            self.kinetic_energy_window_steps = int(state["kinetic_energy_window_steps"])
 
 
 class SiloFedChute(MarkerTrackedSurface):
