@@ -339,16 +339,7 @@ class MarkerSet:
         if self.n == 0 or dt == 0:
             return
         x = self.positions
-        k1 = _velocity(velocity_at, x)
-        xm = x + (0.5 * dt) * k1
-        if grid is not None:
-            np.clip(xm[:, 0], 0.0, grid.length, out=xm[:, 0])
-            np.clip(xm[:, 1], 0.0, grid.height, out=xm[:, 1])
-        k2 = _velocity(velocity_at, xm)
-        new = x + dt * k2
-        new[new[:, 1] < 0.0, 1] = BED_OFFSET
-        new[new[:, 0] < 0.0, 0] = BED_OFFSET
-        self.positions = new
+        self.positions = _midpoint_step(velocity_at, x, _velocity(velocity_at, x), dt, grid)
 
     #: substeps one marker may take in one :meth:`advect_in_substeps` before it gives up
     MAX_SUBSTEPS = 10_000
@@ -386,13 +377,7 @@ class MarkerSet:
             tau = left[active]
             last = rate * tau <= courant
             h = np.where(last, tau, courant / np.where(last, 1.0, rate))
-            xm = p + (0.5 * h)[:, None] * k1
-            np.clip(xm[:, 0], 0.0, grid.length, out=xm[:, 0])
-            np.clip(xm[:, 1], 0.0, grid.height, out=xm[:, 1])
-            new = p + h[:, None] * _velocity(velocity_at, xm)
-            new[new[:, 1] < 0.0, 1] = BED_OFFSET
-            new[new[:, 0] < 0.0, 0] = BED_OFFSET
-            x[active] = new
+            x[active] = _midpoint_step(velocity_at, p, k1, h[:, None], grid)
             left[active] = np.where(last, 0.0, tau - h)
             active = active[~last]
             if active.size:
@@ -615,6 +600,20 @@ def _positive_int(k, name):
     if int(k) != k or k < 1:
         raise ValueError(f"{name} must be a positive integer, got {k!r}")
     return int(k)
+
+
+def _midpoint_step(velocity_at, x, k1, h, grid):
+    """x + h u(x + h/2 k1) with k1 = u(x): one explicit midpoint (RK2) step of length h (s;
+    a number, or (m, 1) per point), the midpoints clipped into the domain box of ``grid``
+    (none if None), then the bed and inlet projection (BED_OFFSET; :meth:`MarkerSet.advect`)."""
+    xm = x + (0.5 * h) * k1
+    if grid is not None:
+        np.clip(xm[:, 0], 0.0, grid.length, out=xm[:, 0])
+        np.clip(xm[:, 1], 0.0, grid.height, out=xm[:, 1])
+    new = x + h * _velocity(velocity_at, xm)
+    new[new[:, 1] < 0.0, 1] = BED_OFFSET
+    new[new[:, 0] < 0.0, 0] = BED_OFFSET
+    return new
 
 
 def _velocity(velocity_at, points):
