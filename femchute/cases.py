@@ -416,6 +416,14 @@ class DiscretisationSection:
                         "markers' area fraction; docs/theory-surface.md)",
                         kinds=("chute", "release"),
                         choices=("height-function", "marker-fraction"))
+    redistribute_every: int = key(10, doc="every this many steps the markers of the "
+                                  "single-valued columns are stacked from the bed up and, in "
+                                  "the body of the flow, spread along x at the quantiles of "
+                                  "their mass-exact filtered column areas, so that they fill "
+                                  "the material uniformly (docs/theory-surface.md, 'The "
+                                  "markers are the material'); 0: never",
+                                  kinds=("chute", "release"),
+                                  check=(lambda v: 0 <= v <= 1_000_000, "in [0, 1000000]"))
 
 
 def _all_positive_numbers(v):

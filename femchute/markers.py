@@ -497,6 +497,16 @@ class Injector:
         """
         return int(self.emitted.sum()) * self.area
 
+    def pending_area(self) -> float:
+        """Area per unit width (m^2) that has entered but is not yet emitted as markers:
+        Σ_s (A_s − N_s a), the partial parcels at the inlet, each in [0, a) (every strip
+        holds one on average half a marker).  The parcel of strip s lies in
+        0 ≤ x < (A_s − N_s a)/h_s, within the first marker spacing of the inlet, so it
+        belongs to the first column (docs/theory-surface.md, "The partial parcels at the
+        gate")."""
+        pending = self.strip_flux * self.time - self.emitted * self.area
+        return float(np.clip(pending, 0.0, None).sum())
+
     def inject(self, dt: float) -> np.ndarray:
         """Advance the inflow by dt (s); return the (m, 2) positions of the markers emitted.
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from .cutcell import FluidRegion, fluid_region
 from .markers import Injector, MarkerSet, OverlayGrid, inflow_profile
+from .redistribution import redistribute
 
 __all__ = ["FreeSurface", "MarkerTrackedSurface", "SiloFedChute", "ReleasedMaterial",
            "FixedLayer", "make_surface", "seed_region"]
@@ -173,6 +174,18 @@ class MarkerTrackedSurface(FreeSurface):
     #: walls across the flow (a femchute.walls.WallSet with walls, :meth:`attach_walls`),
     #: or None
     walls = None
+    #: every how many moves the markers are redistributed over the material
+    #: (femchute.redistribution; ``discretisation.redistribute_every``, set by
+    #: :func:`make_surface`); 0: never
+    redistribute_every = 0
+    #: whether x = 0 and x = L are closed (walls, or periodic): the end of a run of
+    #: material there is no front (femchute.redistribution.redistribute)
+    closed_ends = (False, False)
+    #: moves made (the redistribution's clock, part of the state)
+    moves = 0
+    #: slot_height(columns, d) of femchute.redistribution.redistribute (a curved bed's map),
+    #: None: the logical height is the area per unit length
+    slot_height = None
     #: the Courant number of the markers' substeps (MarkerSet.advect_in_substeps) on a
     #: graded grid with ``time.marker_substeps``, set by the simulation; None: one RK2 step
     substep_courant = None
@@ -251,7 +264,24 @@ class MarkerTrackedSurface(FreeSurface):
         self.escaped_volume += esc * m.area
         self._flux_out = out * m.area / dt
         self._inflow(dt)
+        self.moves += 1
+        if self.redistribute_every and self.moves % self.redistribute_every == 0:
+            self.redistribute()
         self.wall_time += time.perf_counter() - t0
+
+    def redistribute(self) -> dict:
+        """Stack the markers of the single-valued columns from the bed up and spread those
+        of the flow's body along x at the quantiles of their filtered column areas
+        (:func:`femchute.redistribution.redistribute`; every marker kept).  Returns its
+        counts."""
+        m = self.markers
+        sx = m.spacing[0] if m.spacing is not None else self.grid.dx
+        m.positions, info = redistribute(m.positions, m.area, self.grid, sx,
+                                         solid=self._solid_columns(),
+                                         slot_height=self.slot_height,
+                                         keep_lifted=self.overhang_marker_fraction,
+                                         closed_ends=self.closed_ends)
+        return info
 
     def _inflow(self, dt: float) -> None:
         """Material entering during a step of dt (none here)."""
@@ -342,7 +372,8 @@ class MarkerTrackedSurface(FreeSurface):
 
     def state(self) -> dict:
         out = {"markers": self.markers.state(), "outflow_volume": self.outflow_volume,
-               "escaped_volume": self.escaped_volume, "flux_out": self._flux_out}
+               "escaped_volume": self.escaped_volume, "flux_out": self._flux_out,
+               "moves": self.moves}
         if self.tracks_kinetic_energy:
             out.update(kinetic_energy=self.kinetic_energy,
                        kinetic_energy_peak=self.kinetic_energy_peak,
@@ -355,6 +386,7 @@ class MarkerTrackedSurface(FreeSurface):
         self.outflow_volume = state["outflow_volume"]
         self.escaped_volume = state["escaped_volume"]
         self._flux_out = state["flux_out"]
+        self.moves = int(state["moves"])
         if self.tracks_kinetic_energy:
             self.kinetic_energy = float(state["kinetic_energy"])
             self.kinetic_energy_peak = float(state["kinetic_energy_peak"])
@@ -428,6 +460,19 @@ class SiloFedChute(MarkerTrackedSurface):
         inlet, values = self.inlet_conditions(disc)
         x[inlet] = values
         return x
+
+    def column_depth(self) -> np.ndarray:
+        """The markers' kernel depth (:meth:`MarkerTrackedSurface.column_depth`) with, while
+        the gate is open, the inflow not yet emitted as markers in the first column
+        (:meth:`Injector.pending_area` / Δx_0): its parcels lie within a marker spacing of
+        the inlet, where the kernel puts the whole area in column 0.  Without them the first
+        column is short by h_in/(2k) on average, a dip at the gate (docs/theory-surface.md,
+        "The partial parcels at the gate").  Σ h_i Δx_i is then the exact inflow volume
+        minus the outflow."""
+        h = super().column_depth()
+        if self.gate_open:
+            h[0] += self.injector.pending_area() / self.grid.widths[0]
+        return h
 
     def _inflow(self, dt):
         """The markers of the step's inflow (none past the closing time: the injector's
@@ -544,6 +589,8 @@ class ReleasedMaterial(MarkerTrackedSurface):
                          cut_cells, min_fraction, outflow=(sides == "outflow"),
                          periodic=(sides == "periodic"))
         self.sides = sides
+        # x = 0 is a wall for 'walls' and 'outflow', x = L for 'walls' only
+        self.closed_ends = (True, sides != "outflow")
         self.initial_velocity = initial.velocity
         self.initial_volume = self.markers.volume
         self.density = density
@@ -595,4 +642,5 @@ def make_surface(case, grid: OverlayGrid) -> FreeSurface:
         surface = SiloFedChute(grid, case.mesh.markers_per_cell, case.inflow, cut, floor)
         surface.density = case.material.density
     surface.overhang_marker_fraction = case.discretisation.overhang == "marker-fraction"
+    surface.redistribute_every = case.discretisation.redistribute_every
     return surface

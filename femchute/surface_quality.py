@@ -43,6 +43,15 @@ def roughness(h, front_columns: int = 2, floor: float = 0.0) -> float:
     return float(np.sqrt(np.mean(d2 ** 2)) / np.mean(body))
 
 
+def _bottom_quarter(z, eta, half) -> float:
+    """The fraction of the markers below η/4, each marker the slot z ± ``half`` (0: a point)."""
+    if not z.size:
+        return float("nan")
+    if half <= 0:
+        return float(np.mean(z < 0.25 * eta))
+    return float(np.mean(np.clip((0.25 * eta - (z - half)) / (2 * half), 0.0, 1.0)))
+
+
 def depth_distribution(positions, grid, depth, x_max: float | None = None,
                        spacing_z: float | None = None) -> dict:
     """The markers through the depth, over the columns with x < ``x_max`` (None: all):
@@ -50,7 +59,10 @@ def depth_distribution(positions, grid, depth, x_max: float | None = None,
     * ``mean_z_over_eta``: the mean of z/η(x) (η the piecewise-linear height function through
       the column-centre ``depth``); 1/2 for material filling [0, η] uniformly;
     * ``above_eta``: the fraction of the markers with z > η(x);
-    * ``bottom_quarter``: the fraction with z < η(x)/4 (1/4 when uniform);
+    * ``bottom_quarter``: the fraction of the markers' area below η(x)/4 (1/4 when uniform):
+      with ``spacing_z`` each marker stands for the slot z ± s_z/2 and counts with the part
+      of it below η/4 (a count of points, z < η/4, is quantised: a stack of 9 slots has 2 of
+      them, 22 %, below a quarter of its height); without, the fraction with z < η/4;
     * ``bed_gap_area``: Σ_i max(z_min,i − s_z/2, 0) Δx_i over the wet columns, the area of
       the marker-free layer above the bed (z_min,i the column's lowest marker; s_z/2 where a
       lattice's lowest marker sits, ``spacing_z``), in m², and ``bed_gap_fraction``, that
@@ -73,5 +85,5 @@ def depth_distribution(positions, grid, depth, x_max: float | None = None,
     area = float(np.sum(depth[wet] * grid.widths[wet]))
     return {"mean_z_over_eta": float(ratio.mean()) if ratio.size else float("nan"),
             "above_eta": float(np.mean(ratio > 1.0)) if ratio.size else float("nan"),
-            "bottom_quarter": float(np.mean(ratio < 0.25)) if ratio.size else float("nan"),
+            "bottom_quarter": _bottom_quarter(p[sel, 1], eta[sel], half),
             "bed_gap_area": gap, "bed_gap_fraction": gap / area if area > 0 else float("nan")}

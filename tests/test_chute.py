@@ -95,8 +95,15 @@ def test_mass_balance_closes(long_coarse_run):
     assert 0.0 <= mb["error"] < mb["bound_injection"]
     assert mb["escaped"] == 0.0
     assert mb["outflow"] > 0.5 * mb["inflow"]
-    # the flow depth is mass-consistent: Σ h dx = material volume
-    assert sim.column_depth().sum() * sim.grid.dx == pytest.approx(mb["in_domain"], rel=1e-12)
+    # the flow depth is mass-consistent: Σ h dx = the markers' volume plus the parcels at
+    # the gate not yet emitted, i.e. the exact inflow minus the outflow
+    pending = sim.surface.injector.pending_area()
+    assert 0.0 <= pending < mb["bound_injection"]
+    assert pending == pytest.approx(mb["error"], rel=1e-9, abs=1e-15)
+    assert sim.column_depth().sum() * sim.grid.dx == pytest.approx(
+        mb["in_domain"] + pending, rel=1e-12)
+    assert sim.column_depth().sum() * sim.grid.dx == pytest.approx(
+        mb["inflow"] - mb["outflow"], rel=1e-12)
     series = read_csv(out / "timeseries.csv")
     assert np.all(np.abs(series["mass_error"]) < mb["bound_injection"])
 

@@ -1,0 +1,180 @@
+"""Redistribution of the markers over the material they stand for (docs/theory-surface.md,
+"The markers are the material").
+
+Markers are points of equal area a; advected with the velocity they stay a faithful sample
+of the material only in the mean.  Two of their departures from it bias the flow and are
+undone here, every few steps, in the columns where the material is one layer on the bed
+(single-valued columns; multi-valued ones, overhangs and jets, are left as they are):
+
+1. **through the depth** — on a no-slip bed no marker reaches the bed that a front newly
+   wets (the velocity is zero there), so a marker-free layer grows under an advancing front
+   and the missing markers sit above the surface, in the fast top of the profile.  The
+   markers of each sub-column (a bin of about the markers' lattice spacing s_x) are stacked
+   from the bed up in their order in z, each in a slot of its own area:
+   z_r = (r + 1/2) a / w_b for the r-th lowest marker of a bin of width w_b.  x is kept.
+2. **along the flow** — a spreading flow stretches each lattice column of markers into one
+   filament; a grid column then holds a few of them and its count jumps by a filament's
+   worth between neighbours: a one-column sawtooth of the depth that the solve barely feels
+   (the Q1 pressure lives on the column edges).  In the body of each run of single-valued
+   columns (``end_columns`` left alone at each end: fronts, the gate) the column areas A_i
+   are filtered by the mass-exact fourth-order filter
+   Ã = A − δ⁴A/16 (δ² the second difference; the one-column mode is removed, a smooth
+   profile changes by O(Δx⁴) — the [1 2 1]/4 filter's O(Δx²) would flatten real features
+   over many applications), in flux form with no flux through the body's ends and its
+   fluxes limited so that no column gives away more than half its area (positivity), and
+   the markers are put at the quantiles of the filtered area: in their order in x, the r-th
+   at the x where the cumulative filtered area reaches (r + 1/2) a.
+
+Both keep every marker, so the volume is exact; both map a uniform layer onto itself in
+depth (its stacked slots are the seeding lattice's rows).
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .cutcell import multivalued_columns
+
+__all__ = ["redistribute", "runs", "fourth_order_filter", "gapped_columns"]
+
+
+def runs(mask) -> list[tuple[int, int]]:
+    """The maximal runs [a, b) of consecutive True entries of ``mask``."""
+    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    edges = np.flatnonzero(np.diff(m.astype(np.int8)))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def gapped_columns(counts: np.ndarray) -> np.ndarray:
+    """(nx,) bool: the columns whose wet cells (``counts`` (nx, nz) > 0) are not one run, a dry
+    cell between two wet ones (two layers: an overhang, a jet over a layer).  A column wet
+    in one run that starts above the bed (the marker-free layer under a no-slip front, a
+    nose lifted off the bed) is not gapped: its material is one layer, the markers have
+    only left the bed."""
+    wet = np.asarray(counts) > 0
+    above_wet = np.cumsum(wet, axis=1) > 0            # a wet cell at or below j
+    below_wet_run_end = above_wet & ~wet              # dry, with wet below it
+    later_wet = np.cumsum(wet[:, ::-1], axis=1)[:, ::-1] > 0   # a wet cell at or above j
+    return np.any(below_wet_run_end & later_wet, axis=1)
+
+
+def fourth_order_filter(area: np.ndarray, widths: np.ndarray,
+                        outside: tuple[float | None, float | None] = (None, None)
+                        ) -> np.ndarray:
+    """The column areas ``area`` (m², a run of adjacent columns of ``widths`` m) filtered by
+    Ã = A − δ⁴h w/16 in flux form: with the depths h = A/w and B = δ²h, the flux from
+    column i to i + 1 is F = (B_{i+1} − B_i) w_{i+½}/16 (w_{i+½} the smaller width) and none
+    goes through the run's two ends, so Σ Ã = Σ A exactly.  ``outside`` holds the depths (m)
+    of the columns next to the run's ends (kept as they are, only read: the second
+    difference at the end columns is then the true one), None where there is none (B is
+    continued constant into the end column).  A quadratic profile (B constant) is kept
+    exactly; the one-column mode (−1)^i (δ⁴ = 16 (−1)^i) is removed where the stencil is
+    whole and halved in the run's end columns when ``outside`` is given (removed in the
+    limit of repeated applications).  The fluxes are scaled down where a column would give
+    away more than half its area (positivity)."""
+    A = np.asarray(area, dtype=float)
+    w = np.asarray(widths, dtype=float)
+    n = len(A)
+    if n < 3:
+        return A.copy()
+    h = A / w
+    B = np.empty(n)
+    B[1:-1] = h[:-2] - 2.0 * h[1:-1] + h[2:]
+    left, right = outside
+    B[0] = B[1] if left is None else left - 2.0 * h[0] + h[1]
+    B[-1] = B[-2] if right is None else h[-2] - 2.0 * h[-1] + right
+    flux = np.diff(B) * np.minimum(w[:-1], w[1:]) / 16.0    # from column i to i + 1
+    # the outflow of each column: positive fluxes to the right, negative to the left
+    out = np.zeros(n)
+    out[:-1] += np.clip(flux, 0.0, None)
+    out[1:] += np.clip(-flux, 0.0, None)
+    scale = np.ones(n)
+    over = out > 0.5 * A
+    scale[over] = 0.5 * A[over] / out[over]
+    donor = np.where(flux > 0, np.arange(n - 1), np.arange(1, n))
+    flux = flux * scale[donor]
+    new = A.copy()
+    new[:-1] -= flux
+    new[1:] += flux
+    return new
+
+
+def _quantile_x(x_sorted, area, targets, lefts, widths):
+    """x of the markers (sorted in x) at the quantiles of the filtered column areas:
+    marker r at the x where Σ Ã up to it reaches (r + 1/2) a, Ã uniform over each column."""
+    m = len(x_sorted)
+    c = (np.arange(m) + 0.5) * area
+    cum = np.concatenate([[0.0], np.cumsum(targets)])
+    col = np.clip(np.searchsorted(cum, c, side="right") - 1, 0, len(targets) - 1)
+    frac = np.where(targets[col] > 0, (c - cum[col]) / np.where(targets[col] > 0,
+                                                                 targets[col], 1.0), 0.5)
+    return lefts[col] + np.clip(frac, 0.0, 1.0) * widths[col]
+
+
+def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
+                 solid=None, end_columns: int = 2,
+                 slot_height: Callable | None = None,
+                 keep_lifted: bool = False,
+                 closed_ends: tuple[bool, bool] = (False, False)) -> tuple[np.ndarray, dict]:
+    """The markers ``positions`` (n, 2) (m; each of area ``area`` m²) redistributed as the
+    module docstring says, on the :class:`~femchute.markers.OverlayGrid` ``grid``;
+    ``spacing_x`` (m) the markers' lattice spacing along x (the bins' width), ``solid`` (nx,)
+    the columns of walls (never part of a run).  ``slot_height(columns, d)`` (None: d): the
+    height (m) of the slot centres of markers in the grid ``columns`` whose material from the
+    bed up to the slot centre is d per unit length (m; a curved bed inverts its map's
+    Jacobian, ∫₀ⁿ (1 − κ n') dn' = d).  Returns the new positions (a new array, the markers
+    in their old order) and counts: the single-valued columns and the markers remapped along
+    x.  A column is single-valued unless its wet cells are not one run
+    (:func:`gapped_columns`); with ``keep_lifted`` (the fluid region takes the markers'
+    fraction in multi-valued columns, ``discretisation.overhang = "marker-fraction"``) also
+    a column whose markers have left the bed (:func:`femchute.cutcell.multivalued_columns`),
+    as the region treats it.  ``closed_ends``: whether x = 0 and x = L are walls (or
+    periodic), where a run's end is no front and its end columns are remapped too."""
+    p = np.array(positions, dtype=float).reshape(-1, 2)
+    nx, nz = grid.nx, grid.nz
+    if not len(p):
+        return p, {"columns": 0, "remapped": 0}
+    i, j = grid.locate(p)
+    counts = np.bincount(i * nz + j, minlength=grid.ncells).reshape(nx, nz)
+    per_column = counts.sum(axis=1)
+    several = multivalued_columns(counts) if keep_lifted else gapped_columns(counts)
+    single = (per_column > 0) & ~several
+    if solid is not None:
+        single &= ~np.asarray(solid, dtype=bool)
+    widths, lefts = grid.widths, grid.x_lines[:-1]
+    remapped = 0
+    for a, b in runs(single):
+        lo = a if (a == 0 and closed_ends[0]) else a + end_columns
+        hi = b if (b == nx and closed_ends[1]) else b - end_columns
+        if hi - lo < 3:
+            continue
+        body = np.arange(lo, hi)
+        sel = np.flatnonzero((i >= lo) & (i < hi))
+        depth = per_column * area / widths
+        target = fourth_order_filter(per_column[body] * area, widths[body],
+                                     outside=(depth[lo - 1] if lo > a else None,
+                                              depth[hi] if hi < b else None))
+        order = sel[np.lexsort((p[sel, 1], p[sel, 0]))]
+        p[order, 0] = _quantile_x(p[order, 0], area, target, lefts[body], widths[body])
+        remapped += len(sel)
+    # the markers moved in x may have changed column: locate them again
+    i, _ = grid.locate(p)
+    sel = np.flatnonzero(single[i])
+    if len(sel):
+        bins_per_col = np.maximum(1, np.rint(widths / spacing_x)).astype(np.int64)
+        first_bin = np.concatenate([[0], np.cumsum(bins_per_col)[:-1]])
+        ci = i[sel]
+        wb = widths[ci] / bins_per_col[ci]
+        local = np.clip(np.floor((p[sel, 0] - lefts[ci]) / wb), 0, bins_per_col[ci] - 1)
+        bin_id = first_bin[ci] + local.astype(np.int64)
+        order = np.lexsort((p[sel, 1], bin_id))
+        bin_sorted = bin_id[order]
+        start = np.searchsorted(bin_sorted, bin_sorted, side="left")
+        rank = np.arange(len(order)) - start
+        w_sorted = wb[order]
+        z = (rank + 0.5) * (area / w_sorted)
+        if slot_height is not None:
+            z = slot_height(ci[order], z)
+        p[sel[order], 1] = z
+    return p, {"columns": int(single.sum()), "remapped": remapped}
