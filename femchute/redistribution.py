@@ -9,21 +9,30 @@ undone here, every few steps, in the columns where the material is one layer on 
 1. **through the depth** — on a no-slip bed no marker reaches the bed that a front newly
    wets (the velocity is zero there), so a marker-free layer grows under an advancing front
    and the missing markers sit above the surface, in the fast top of the profile.  The
-   markers of each sub-column (a bin of about the markers' lattice spacing s_x) are stacked
-   from the bed up in their order in z, each in a slot of its own area:
-   z_r = (r + 1/2) a / w_b for the r-th lowest marker of a bin of width w_b.  x is kept.
+   markers of each sub-column (a bin of the markers' lattice along x, w_b = s_x from x = 0:
+   on a graded grid the smallest cell's lattice, which the seeding uses everywhere, so a bin
+   may straddle two columns) are stacked from the bed up in their order in z, each in a slot
+   of its own area: z_r = (r + 1/2) a / w_b for the r-th lowest marker.  x is kept.
 2. **along the flow** — a spreading flow stretches each lattice column of markers into one
    filament; a grid column then holds a few of them and its count jumps by a filament's
    worth between neighbours: a one-column sawtooth of the depth that the solve barely feels
    (the Q1 pressure lives on the column edges).  In the body of each run of single-valued
    columns (``end_columns`` left alone at each end: fronts, the gate) the column areas A_i
    are filtered by the mass-exact fourth-order filter
-   Ã = A − δ⁴A/16 (δ² the second difference; the one-column mode is removed, a smooth
-   profile changes by O(Δx⁴) — the [1 2 1]/4 filter's O(Δx²) would flatten real features
-   over many applications), in flux form with no flux through the body's ends and its
-   fluxes limited so that no column gives away more than half its area (positivity), and
+   Ã = A − δ⁴A/16 (δ² the second difference; the one-column mode is removed) where the
+   second difference oscillates, and nowhere else (:func:`fourth_order_filter`: a smooth
+   profile, a kink, a deposit's edge are kept — the [1 2 1]/4 filter, or an unlimited δ⁴
+   one, would wear real features away over many applications), in flux form with no flux
+   through the body's ends and its fluxes limited so that no column gives away more than
+   half its area (positivity), and
    the markers are put at the quantiles of the filtered area: in their order in x, the r-th
-   at the x where the cumulative filtered area reaches (r + 1/2) a.
+   at the x where the cumulative filtered area reaches (r + 1/2) a.  A run where the filter
+   moves less than half a marker's area into or out of every column is left as it is in x
+   (no count would change), so a layer whose depth is already smooth — a pool at rest, a
+   uniform film — keeps its markers' x exactly.
+
+The ends of a run are fronts or the gate, except where the run reaches a closed end of the
+domain (a wall, or a periodic side): there the end columns are remapped too.
 
 Both keep every marker, so the volume is exact; both map a uniform layer onto itself in
 depth (its stacked slots are the seeding lattice's rows).
@@ -35,6 +44,7 @@ from typing import Callable
 import numpy as np
 
 from .cutcell import multivalued_columns
+from .markers import MarkerSet
 
 __all__ = ["redistribute", "runs", "fourth_order_filter", "gapped_columns"]
 
@@ -63,8 +73,12 @@ def fourth_order_filter(area: np.ndarray, widths: np.ndarray,
                         outside: tuple[float | None, float | None] = (None, None)
                         ) -> np.ndarray:
     """The column areas ``area`` (m², a run of adjacent columns of ``widths`` m) filtered by
-    Ã = A − δ⁴h w/16 in flux form: with the depths h = A/w and B = δ²h, the flux from
-    column i to i + 1 is F = (B_{i+1} − B_i) w_{i+½}/16 (w_{i+½} the smaller width) and none
+    Ã = A − δ⁴h w/16 in flux form, where it oscillates: with the depths h = A/w and B = δ²h,
+    the flux from column i to i + 1 is F = (B_{i+1} − B_i) w_{i+½}/16 (w_{i+½} the smaller
+    width) where B_i and B_{i+1} differ in sign, limited to 2 min(|B_i|, |B_{i+1}|) w_{i+½}/16
+    (the full flux of the one-column mode), and zero where B keeps its sign, so a smooth
+    deposit, its kinks and its edges are not worn away by repeated applications (an
+    unlimited δ⁴ filter is a hyperdiffusion that keeps a deposit at rest moving).  None
     goes through the run's two ends, so Σ Ã = Σ A exactly.  ``outside`` holds the depths (m)
     of the columns next to the run's ends (kept as they are, only read: the second
     difference at the end columns is then the true one), None where there is none (B is
@@ -84,7 +98,14 @@ def fourth_order_filter(area: np.ndarray, widths: np.ndarray,
     left, right = outside
     B[0] = B[1] if left is None else left - 2.0 * h[0] + h[1]
     B[-1] = B[-2] if right is None else h[-2] - 2.0 * h[-1] + right
-    flux = np.diff(B) * np.minimum(w[:-1], w[1:]) / 16.0    # from column i to i + 1
+    # the flux from column i to i + 1 where the second difference changes sign (an
+    # oscillation), limited to twice the smaller |B|: the full flux of the one-column mode
+    # (B = ∓4ε, B_{i+1} − B_i = 2·4ε), none where B keeps its sign (a quadratic, a convex
+    # or concave stretch) or one side is flat (a kink: a deposit's edge, a front's foot)
+    dB = np.diff(B)
+    turns = B[:-1] * B[1:] < 0
+    limited = np.minimum(np.abs(dB), 2.0 * np.minimum(np.abs(B[:-1]), np.abs(B[1:])))
+    flux = np.where(turns, np.sign(dB) * limited, 0.0) * np.minimum(w[:-1], w[1:]) / 16.0
     # the outflow of each column: positive fluxes to the right, negative to the left
     out = np.zeros(n)
     out[:-1] += np.clip(flux, 0.0, None)
@@ -116,7 +137,8 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
                  solid=None, end_columns: int = 2,
                  slot_height: Callable | None = None,
                  keep_lifted: bool = False,
-                 closed_ends: tuple[bool, bool] = (False, False)) -> tuple[np.ndarray, dict]:
+                 closed_ends: tuple[bool, bool] = (False, False),
+                 periodic: bool = False) -> tuple[np.ndarray, dict]:
     """The markers ``positions`` (n, 2) (m; each of area ``area`` m²) redistributed as the
     module docstring says, on the :class:`~femchute.markers.OverlayGrid` ``grid``;
     ``spacing_x`` (m) the markers' lattice spacing along x (the bins' width), ``solid`` (nx,)
@@ -130,7 +152,8 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
     fraction in multi-valued columns, ``discretisation.overhang = "marker-fraction"``) also
     a column whose markers have left the bed (:func:`femchute.cutcell.multivalued_columns`),
     as the region treats it.  ``closed_ends``: whether x = 0 and x = L are walls (or
-    periodic), where a run's end is no front and its end columns are remapped too."""
+    periodic), where a run's end is no front and its end columns are remapped too;
+    ``periodic``: the footprints of a graded grid wrap around x = L → 0."""
     p = np.array(positions, dtype=float).reshape(-1, 2)
     nx, nz = grid.nx, grid.nz
     if not len(p):
@@ -143,6 +166,15 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
     if solid is not None:
         single &= ~np.asarray(solid, dtype=bool)
     widths, lefts = grid.widths, grid.x_lines[:-1]
+    # the column areas the filter smooths: the counts' on a uniform grid; on a graded one
+    # the markers' footprints' (MarkerSet.kernel_depth: the depth the solver sees), since
+    # there the lattice of the seeding straddles the columns and the counts jump by a
+    # lattice column's markers where the depth is smooth
+    if grid.graded:
+        footprint = MarkerSet(p, area, spacing=(spacing_x, area / spacing_x))
+        column_area = footprint.kernel_depth(grid, periodic=periodic, solid=solid) * widths
+    else:
+        column_area = per_column * area
     remapped = 0
     for a, b in runs(single):
         lo = a if (a == 0 and closed_ends[0]) else a + end_columns
@@ -151,10 +183,12 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
             continue
         body = np.arange(lo, hi)
         sel = np.flatnonzero((i >= lo) & (i < hi))
-        depth = per_column * area / widths
-        target = fourth_order_filter(per_column[body] * area, widths[body],
+        depth = column_area / widths
+        target = fourth_order_filter(column_area[body], widths[body],
                                      outside=(depth[lo - 1] if lo > a else None,
                                               depth[hi] if hi < b else None))
+        if np.max(np.abs(target - column_area[body])) <= 0.5 * area:
+            continue            # no column's count would change: the markers keep their x
         order = sel[np.lexsort((p[sel, 1], p[sel, 0]))]
         p[order, 0] = _quantile_x(p[order, 0], area, target, lefts[body], widths[body])
         remapped += len(sel)
@@ -162,19 +196,17 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
     i, _ = grid.locate(p)
     sel = np.flatnonzero(single[i])
     if len(sel):
-        bins_per_col = np.maximum(1, np.rint(widths / spacing_x)).astype(np.int64)
-        first_bin = np.concatenate([[0], np.cumsum(bins_per_col)[:-1]])
-        ci = i[sel]
-        wb = widths[ci] / bins_per_col[ci]
-        local = np.clip(np.floor((p[sel, 0] - lefts[ci]) / wb), 0, bins_per_col[ci] - 1)
-        bin_id = first_bin[ci] + local.astype(np.int64)
+        # the bins: the markers' lattice along x, from x = 0 (on a graded grid the smallest
+        # cell's, which the seeding uses everywhere; a bin may then straddle two columns)
+        n_bins = max(1, int(np.ceil(grid.length / spacing_x - 1e-9)))
+        wb = grid.length / n_bins
+        bin_id = np.clip(np.floor(p[sel, 0] / wb), 0, n_bins - 1).astype(np.int64)
         order = np.lexsort((p[sel, 1], bin_id))
         bin_sorted = bin_id[order]
         start = np.searchsorted(bin_sorted, bin_sorted, side="left")
         rank = np.arange(len(order)) - start
-        w_sorted = wb[order]
-        z = (rank + 0.5) * (area / w_sorted)
+        z = (rank + 0.5) * (area / wb)
         if slot_height is not None:
-            z = slot_height(ci[order], z)
+            z = slot_height(i[sel][order], z)
         p[sel[order], 1] = z
     return p, {"columns": int(single.sum()), "remapped": remapped}

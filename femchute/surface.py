@@ -280,7 +280,8 @@ class MarkerTrackedSurface(FreeSurface):
                                          solid=self._solid_columns(),
                                          slot_height=self.slot_height,
                                          keep_lifted=self.overhang_marker_fraction,
-                                         closed_ends=self.closed_ends)
+                                         closed_ends=self.closed_ends,
+                                         periodic=self.periodic)
         return info
 
     def _inflow(self, dt: float) -> None:

@@ -51,6 +51,24 @@ def test_filter_keeps_the_area_and_a_quadratic_and_removes_the_one_column_mode()
     assert np.all(out >= 0.5 * a - 1e-18)         # the limiter: at most half given away
 
 
+def test_filter_keeps_smooth_profiles_kinks_and_edges():
+    """The filter acts only where δ²h changes sign between neighbours (an oscillation):
+    h = x⁴ (convex, δ⁴ ≠ 0 everywhere: an unlimited δ⁴/16 filter would change it by
+    h⁽⁴⁾Δx⁴/16 each time), a ramp meeting a flat (a kink: B ≠ 0 in one column only) and a
+    deposit's edge (a linear slope down to a thin film) are kept to round-off (1e-18 m² on
+    areas of 5e-4 m²: on the linear parts δ²h is round-off of either sign, and so are the
+    fluxes it lets through).  A sawtooth on the ramp is still removed inside."""
+    n, w = 20, np.full(20, 0.01)
+    x = (np.arange(n) + 0.5) * 0.01
+    for h in (0.05 + 10.0 * x ** 4,                     # convex, not a quadratic
+              np.maximum(0.05 - 0.2 * (x - 0.1), 0.05),  # a kink at x = 0.1
+              np.maximum(0.05 - 0.3 * x, 0.001)):        # an edge
+        np.testing.assert_allclose(fourth_order_filter(h * w, w), h * w, rtol=0, atol=1e-18)
+    ramp = 0.05 - 0.1 * x
+    saw = (ramp + 0.002 * (-1.0) ** np.arange(n)) * w
+    assert np.allclose(fourth_order_filter(saw, w)[2:-2], ramp[2:-2] * w[2:-2], rtol=1e-12)
+
+
 def test_gapped_columns_are_two_layers_not_a_lifted_one():
     counts = np.zeros((4, 6), dtype=int)
     counts[0, :3] = 5                   # one layer on the bed
@@ -60,26 +78,18 @@ def test_gapped_columns_are_two_layers_not_a_lifted_one():
     assert gapped_columns(counts).tolist() == [False, False, True, False]
 
 
-def test_a_uniform_layer_maps_onto_itself_in_depth():
-    """A seeded layer: every column keeps its count (its filtered area is its own), its
-    markers are spread evenly over the column in x (the quantiles: marker r of a column of
-    N at x_i + (r + 1/2) Δx/N) and each bin's stack is the seeding's rows (r + 1/2) s_z."""
+def test_a_uniform_layer_maps_onto_itself():
+    """A seeded layer is a fixed point: every column's filtered area is its own (the filter
+    keeps a constant exactly), so the quantiles put N markers evenly over each bin, each bin
+    holds its k_z markers again, the stack is the seeding's rows (r + 1/2) s_z and the snap
+    to the bin's centre is the seeding's x.  Every marker ends where it started, to
+    round-off (1e-14 m: a few ulps of x ≤ 0.4 m)."""
     grid = _grid()
     m = seed_region(grid, K, 0.05, None)
     new, info = redistribute(m.positions, m.area, grid, m.spacing[0])
     assert info["columns"] == grid.nx
-    assert np.array_equal(_counts(grid, new), _counts(grid, m.positions))
-    rows = np.unique(np.round(m.positions[:, 1] / m.spacing[1], 9))
-    assert np.allclose(np.unique(np.round(new[:, 1] / m.spacing[1], 9)), rows)
-    i, _ = grid.locate(new)
-    for c in (2, 5, 37):                       # the body (two end columns left alone)
-        x = np.sort(new[i == c, 0])
-        n = len(x)
-        assert np.allclose(x, grid.x_lines[c] + (np.arange(n) + 0.5) * grid.dx / n,
-                           rtol=0, atol=1e-14)
-    for c in (0, 39):                          # the ends: x kept
-        assert np.array_equal(np.sort(new[i == c, 0]), np.sort(m.positions[i == c, 0]))
-
+    assert info["remapped"] == 0           # the filter changes no count: x kept
+    np.testing.assert_allclose(new, m.positions, rtol=0, atol=1e-14)
 
 def test_scattered_markers_are_stacked_from_the_bed_and_keep_their_column_counts():
     """Markers at random in a layer's columns, lifted off the bed by a gap: after the

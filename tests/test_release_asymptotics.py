@@ -96,14 +96,17 @@ def test_similarity_constants():
     assert case.material.rheology == "bingham" and case.material.yield_stress == 0.0
 
 
-MARKER_DRIFT = pytest.mark.xfail(strict=True, reason=(
-    "known defect, not yet fixed: markers drift upward through the depth of a no-slip current "
-    "(bulk mean z/eta 0.60 instead of 0.50 on 60x12 and 120x24, 5 markers per cell, P2-P1, "
-    "BDF2), sample the fast top of the profile and spread the current 3-4 % too fast by t = "
-    "8 s; the flow solve itself follows lubrication within 1-2 % (docs/theory-release.md)"))
+#: the no-slip front's lag: with the markers redistributed over the material
+#: (femchute/redistribution.py: no marker-free layer under the front, none lifted into the
+#: fast top) the moment extent is −1.7 % of x_N at t = 2 s and −0.5 % at 8 s on 60 × 12 (the
+#: same on 120 × 24: not a mesh error), so the fitted exponent is 0.209, not 1/5 ± 0.009: a
+#: no-slip front moves only as fast as its contact line's regularisation lets it
+#: (docs/theory-surface.md, "The markers are the material")
+FRONT_LAG = pytest.mark.xfail(strict=True, reason=(
+    "known defect, not yet fixed: the no-slip front lags early (x_moment/x_N - 1 = -1.7 % at "
+    "2 s, -0.5 % at 8 s, 60x12 and 120x24), so the exponent over 2-8 s is 0.209"))
 
 
-@MARKER_DRIFT
 def test_gravity_current_spreads_as_the_similarity_solution(gravity_current):
     """The extent from the second moment of h (profiles.csv), √(11⟨x²⟩/3), follows x_N(t)
     within TOL_EXTENT at t = 2, 4, 6, 8 s; the area is kept exactly."""
@@ -114,7 +117,7 @@ def test_gravity_current_spreads_as_the_similarity_solution(gravity_current):
     assert not bad, f"x_moment/x_N - 1 beyond ±{TOL_EXTENT}: {bad}"
 
 
-@MARKER_DRIFT
+@FRONT_LAG
 def test_gravity_current_spreads_as_t_to_the_one_fifth(gravity_current):
     """d ln x / d ln t of the moment extent, least squares over 2 ≤ t ≤ 8 s, is 1/5 within
     TOL_EXPONENT."""
@@ -138,22 +141,22 @@ def test_gravity_current_front_marker_is_near_the_similarity_front(gravity_curre
         assert abs(front - xn) <= tol, (t, front, xn, tol)
 
 
-@MARKER_DRIFT
 def test_gravity_current_markers_stay_uniform_through_the_depth(gravity_current):
     """Markers are material points of an incompressible flow seeded uniformly with equal
-    areas, so they stay uniformly distributed over the material: in every column the mean of
-    z/η (η the height function the solver uses) is 1/2, and none lies above η.  Over the bulk
-    (x < 0.6 x_front) at the end: 1/2 within 0.03 (the seeding lattice gives 0.500; the bound
-    allows the kernel's smoothing and a few per cent of markers scattered about the
-    surface)."""
+    areas, so they stand for the material uniformly: over the bulk (x < 0.6 x_front) at the
+    end the mean of z/η (η the height function the solver uses) is 1/2 within 0.01 and the
+    bottom quarter of the depth holds 25 % of the markers' area within 1.5 % (slot-weighted,
+    femchute.surface_quality.depth_distribution).  The redistribution stacks every bin
+    exactly (0.500, 25 %) every 10 moves; what is left is the shear of the ≤ 10 moves since
+    the last one and the kernel's smoothing of η (measured 0.5002, 25.1 %).  Without it the
+    no-slip bed's marker-free layer put the mean at 0.60."""
+    from femchute.surface_quality import depth_distribution
     sim, _ = gravity_current
     pos = sim.markers.positions
-    eta = np.interp(pos[:, 0], sim.grid.column_centres(), sim.column_depth())
-    bulk = pos[:, 0] < 0.6 * pos[:, 0].max()
-    ratio = pos[bulk, 1] / eta[bulk]
-    above = float(np.mean(ratio > 1.0))
-    assert abs(ratio.mean() - 0.5) <= 0.03, \
-        f"mean z/eta {ratio.mean():.3f}, {above:.1%} of the bulk markers above eta"
+    d = depth_distribution(pos, sim.grid, sim.column_depth(), x_max=0.6 * pos[:, 0].max(),
+                           spacing_z=sim.markers.spacing[1])
+    assert abs(d["mean_z_over_eta"] - 0.5) <= 0.01, d
+    assert abs(d["bottom_quarter"] - 0.25) <= 0.015, d
 
 
 # ===================================================================== 2. Bingham slump
