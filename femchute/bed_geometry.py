@@ -12,6 +12,13 @@ bed-normal distance n is
 
 so ∂X/∂s = (1 − κ n) T and ∂X/∂n = N: the map is one-to-one while κ n < 1, i.e. the domain
 is thinner than every concave arc's radius.  A straight bed (no bends) is the identity.
+
+Physical area (docs/theory-curved-bed.md, "Markers carry physical area"): the logical strip
+n0 ≤ n ≤ n1 of a column of curvature κ holds the physical area per unit arc length
+
+    ∫_{n0}^{n1} (1 − κ n) dn = (n1 − n0) (1 − κ (n0 + n1)/2)          (:func:`physical_area`),
+
+and :func:`slot_height` inverts it for n1 (:func:`logical_depth`: from the bed, n0 = 0).
 """
 from __future__ import annotations
 
@@ -20,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Bend", "BedCurve", "bed_curve_of"]
+__all__ = ["Bend", "BedCurve", "bed_curve_of", "physical_area", "slot_height", "logical_depth"]
 
 
 @dataclass(frozen=True)
@@ -115,6 +122,23 @@ class BedCurve:
         n = np.asarray(n, dtype=float)
         return bx - n * np.sin(theta), bz + n * np.cos(theta)
 
+    def mean_curvature(self, a, b) -> np.ndarray:
+        """The mean curvature (1/m) over [a, b] (arrays of arc lengths, m, a < b):
+        (θ(b) − θ(a))/(b − a) = (1/(b − a)) ∫_a^b κ ds.  On a straight piece exactly 0; on
+        an arc κ to round-off; over an arc's end the part of the interval on the arc times κ.
+        With it the physical area of the logical cell [a, b] × [n0, n1] is exactly
+        (b − a) :func:`physical_area` (κ̄, n0, n1)."""
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        return (self.angle(b) - self.angle(a)) / (b - a)
+
+    def column_curvature(self, lines) -> np.ndarray:
+        """(len(lines) − 1,) the mean curvature κ_i (1/m) of each grid column
+        [lines[i], lines[i+1]] (:meth:`mean_curvature`): the κ of the column's depth
+        (:func:`logical_depth`) and of its markers' stacking (:func:`slot_height`).  It is
+        the curvature at the column centre except in a column that holds an arc's end."""
+        lines = np.asarray(lines, dtype=float)
+        return self.mean_curvature(lines[:-1], lines[1:])
+
     def metric(self, s, n) -> np.ndarray:
         """1 − κ(s) n: |∂X/∂s|, the stretch of arc length at distance n from the bed (and
         the Jacobian determinant of the map)."""
@@ -134,3 +158,47 @@ def bed_curve_of(geometry) -> BedCurve:
     return BedCurve(geometry.inclination_deg,
                     [Bend(float(s), float(r), float(a)) for s, r, a in
                      zip(starts, geometry.bend_radii or [], geometry.bend_inclinations_deg or [])])
+
+
+# ------------------------------------------------------------------ physical area
+def physical_area(kappa, n0, n1) -> np.ndarray:
+    """∫_{n0}^{n1} (1 − κ n) dn = (n1 − n0)(1 − κ (n0 + n1)/2): the physical area (m² per
+    metre of arc length s, i.e. m) of the logical strip n0 ≤ n ≤ n1 (m) of a column of
+    curvature ``kappa`` (1/m; arrays broadcast).  κ = 0: n1 − n0."""
+    kappa, n0, n1 = (np.asarray(v, dtype=float) for v in (kappa, n0, n1))
+    return (n1 - n0) * (1.0 - 0.5 * kappa * (n0 + n1))
+
+
+def slot_height(kappa, n0, area) -> np.ndarray:
+    """The logical height n1 (m) with ∫_{n0}^{n1} (1 − κ n) dn = ``area``: the top of the
+    slot that a physical area ``area`` per unit arc length (m² per m, ≥ 0) takes when it is
+    stacked on the logical height ``n0`` (m) of a column of curvature ``kappa`` (1/m; the
+    column's mean, :meth:`BedCurve.column_curvature`; arrays broadcast).
+
+    With J0 = 1 − κ n0 (the Jacobian at n0) the quadratic (n1 − n0) J0 − κ (n1 − n0)²/2 =
+    area has the root
+
+        n1 = n0 + 2 area / (J0 + sqrt(J0² − 2 κ area)),
+
+    the form without cancellation (κ = 0: n1 = n0 + area exactly, to the bit).  On a
+    concave column (κ > 0) the whole normal line up to the centre of curvature n = 1/κ
+    holds J0²/(2κ); an ``area`` beyond it has no slot on the map (which is one-to-one for
+    κ n < 1 only) and gets n1 = 1/κ, the centre.  The case loader keeps the domain below it
+    (geometry.height < R on every concave bend), so such a column is full to the top of the
+    domain anyway; on a convex column (κ < 0) there is always a root."""
+    kappa, n0, area = (np.asarray(v, dtype=float) for v in (kappa, n0, area))
+    j0 = 1.0 - kappa * n0
+    disc = j0 * j0 - 2.0 * kappa * area
+    with np.errstate(divide="ignore", invalid="ignore"):
+        n1 = n0 + 2.0 * area / (j0 + np.sqrt(np.maximum(disc, 0.0)))
+        centre = np.where(kappa > 0, 1.0 / np.where(kappa > 0, kappa, 1.0), np.inf)
+    return np.where(disc > 0, n1, centre)
+
+
+def logical_depth(kappa, area) -> np.ndarray:
+    """The logical (bed-normal) depth h (m) of a column holding the physical area ``area``
+    per unit arc length (m² per m: the markers' depth, N a/Δs): h − κ h²/2 = area, i.e.
+    h = (1 − sqrt(1 − 2 κ area))/κ = 2 area/(1 + sqrt(1 − 2 κ area)) (:func:`slot_height`
+    from the bed, n0 = 0); κ = 0: h = area exactly.  2 κ area ≥ 1 (more than the normal line
+    holds up to the centre of curvature): h = 1/κ."""
+    return slot_height(kappa, 0.0, area)

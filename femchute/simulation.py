@@ -21,7 +21,7 @@ import numpy as np
 
 from . import __version__
 from .basal import make_bed_law
-from .bed_geometry import bed_curve_of
+from .bed_geometry import bed_curve_of, logical_depth
 from .cases import Case, CaseError, start_from_rest_of
 from .cutcell import FluidRegion
 from .diagnostics import Diagnostics
@@ -102,6 +102,11 @@ class Simulation:
         self.surface = make_surface(case, self.grid)
         if self.disc.mapped:
             self.surface.marker_rate = self.disc.marker_rate
+            # the markers carry physical area: their depth is inverted column by column and
+            # redistribution stacks them in slots of equal physical area
+            kappa = bed_curve.column_curvature(self.grid.x_lines)
+            self.surface.column_curvature = kappa
+            self.surface.slot_height = lambda cols, d: logical_depth(kappa[cols], d)
         #: graded grid with time.marker_substeps: the flow's Δt keeps the Courant bound of
         #: the mean cell (L/nx, H/nz) and the markers substep in their own cells
         self.marker_substeps = bool(self.grid.graded and case.time.marker_substeps)

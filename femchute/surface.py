@@ -25,6 +25,7 @@ from typing import Callable
 
 import numpy as np
 
+from .bed_geometry import logical_depth
 from .cutcell import FluidRegion, fluid_region
 from .markers import Injector, MarkerSet, OverlayGrid, inflow_profile
 from .redistribution import redistribute
@@ -168,6 +169,10 @@ class MarkerTrackedSurface(FreeSurface):
     #: grid of a curved bed (the discretisation's ``marker_rate``, set by the simulation);
     #: None: the velocity itself
     marker_rate = None
+    #: on a curved bed the mean curvature κ_i (1/m) of each grid column
+    #: (BedCurve.column_curvature, set by the simulation), None on a straight one: the
+    #: markers carry physical area, their depth is inverted to the logical one
+    column_curvature = None
     #: cut cells: multi-valued columns take the markers' fraction instead of the height
     #: function (``discretisation.overhang = "marker-fraction"``; cutcell.fluid_region)
     overhang_marker_fraction = False
@@ -286,11 +291,19 @@ class MarkerTrackedSurface(FreeSurface):
     def _inflow(self, dt: float) -> None:
         """Material entering during a step of dt (none here)."""
 
-    def column_depth(self) -> np.ndarray:
-        """The markers' area spread by a hat kernel of half-width dx (MarkerSet.kernel_depth:
-        mass-consistent, smooth as markers cross columns)."""
+    def material_depth(self) -> np.ndarray:
+        """(nx,) the material's (physical) area per unit length of each column (m): the
+        markers' area spread by a hat kernel of half-width dx (MarkerSet.kernel_depth:
+        mass-consistent, Σ d_i Δx_i = N a, smooth as markers cross columns)."""
         return self.markers.kernel_depth(self.grid, periodic=self.periodic,
                                          solid=self._solid_columns())
+
+    def column_depth(self) -> np.ndarray:
+        """The flow depth (m) of each column: :meth:`material_depth` d_i, on a curved bed
+        (:attr:`column_curvature` set) the logical depth h_i with h − κ_i h²/2 = d_i
+        (bed_geometry.logical_depth): the markers carry physical area."""
+        d = self.material_depth()
+        return d if self.column_curvature is None else logical_depth(self.column_curvature, d)
 
     @property
     def flux_out(self) -> float:
@@ -461,15 +474,16 @@ class SiloFedChute(MarkerTrackedSurface):
         x[inlet] = values
         return x
 
-    def column_depth(self) -> np.ndarray:
-        """The markers' kernel depth (:meth:`MarkerTrackedSurface.column_depth`) with, while
+    def material_depth(self) -> np.ndarray:
+        """The markers' kernel depth (:meth:`MarkerTrackedSurface.material_depth`) with, while
         the gate is open, the inflow not yet emitted as markers in the first column
         (:meth:`Injector.pending_area` / Δx_0): its parcels lie within a marker spacing of
         the inlet, where the kernel puts the whole area in column 0.  Without them the first
         column is short by h_in/(2k) on average, a dip at the gate (docs/theory-surface.md,
-        "The partial parcels at the gate").  Σ h_i Δx_i is then the exact inflow volume
-        minus the outflow."""
-        h = super().column_depth()
+        "The partial parcels at the gate").  Σ d_i Δx_i is then the exact inflow volume
+        minus the outflow (on a curved bed :meth:`column_depth` inverts it after the
+        pending area is added)."""
+        h = super().material_depth()
         if self.gate_open:
             h[0] += self.injector.pending_area() / self.grid.widths[0]
         return h
@@ -548,15 +562,23 @@ def l2_trace(u_in, h_in: float, nz: int, dz: float, lines=None) -> np.ndarray:
     return spla.spsolve(M.tocsc(), b)
 
 
-def seed_region(grid: OverlayGrid, k: int, depth: float, width: float | None) -> MarkerSet:
+def seed_region(grid: OverlayGrid, k: int, depth: float, width: float | None,
+                bed=None) -> MarkerSet:
     """Markers filling 0 ≤ z < depth (and 0 ≤ x < width for a column) exactly: rows and
     columns of about k per cell, spaced so that the region is tiled, each marker carrying
     the same area (region area / number of markers), so the kernel depth of a layer is
-    ``depth`` in every column, whatever depth/Δz is."""
+    ``depth`` in every column, whatever depth/Δz is.  On a curved ``bed`` (a BedCurve) the
+    rows have equal physical area (curved_markers.seed_equal_area: the same markers where
+    the region is straight; on an arc the error-diffused number of rows that holds the
+    physical area depth (1 − κ depth/2) per unit s)."""
     w = grid.length if width is None else width
     ncol = max(1, int(round(w / (grid.dx / k))))
     nrow = max(1, int(round(depth / (grid.dz / k))))
     sx, sz = w / ncol, depth / nrow
+    if bed is not None and not bed.straight:
+        from .curved_markers import seed_equal_area
+        return seed_equal_area(bed, (np.arange(ncol) + 0.5) * sx, sx, sz, grid.height,
+                               depth)
     X, Z = np.meshgrid((np.arange(ncol) + 0.5) * sx, (np.arange(nrow) + 0.5) * sz,
                        indexing="ij")
     return MarkerSet(np.column_stack([X.ravel(), Z.ravel()]), sx * sz, spacing=(sx, sz))
@@ -565,9 +587,13 @@ def seed_region(grid: OverlayGrid, k: int, depth: float, width: float | None) ->
 def seed_pool(grid: OverlayGrid, k: int, depth: float, bed) -> MarkerSet:
     """k × k markers per cell (MarkerSet.seed) where the point X(s, n) of the bed's map lies
     below the horizontal level ``depth`` (m) above the bed's lowest point (in the true
-    vertical; bed a :class:`~femchute.bed_geometry.BedCurve`)."""
+    vertical; bed a :class:`~femchute.bed_geometry.BedCurve`); on a curved bed in rows of
+    equal physical area up to the level (curved_markers.seed_grid_equal_area, level_top)."""
     s = np.linspace(0.0, grid.length, 20 * grid.nx + 1)
     level = bed.vertical_height(s, 0.0).min() + depth
+    if not bed.straight:
+        from .curved_markers import level_top, seed_grid_equal_area
+        return seed_grid_equal_area(grid, k, bed, level_top(bed, level))
     return MarkerSet.seed(grid, k, region=lambda x, z: bed.vertical_height(x, z) < level)
 
 
@@ -584,7 +610,7 @@ class ReleasedMaterial(MarkerTrackedSurface):
         width = initial.width if initial.shape == "column" else None
         markers = (seed_pool(grid, markers_per_cell, initial.depth, bed)
                    if initial.shape == "pool"
-                   else seed_region(grid, markers_per_cell, initial.depth, width))
+                   else seed_region(grid, markers_per_cell, initial.depth, width, bed))
         super().__init__(grid, markers,
                          cut_cells, min_fraction, outflow=(sides == "outflow"),
                          periodic=(sides == "periodic"))
