@@ -9,10 +9,10 @@ undone here, every few steps, in the columns where the material is one layer on 
 1. **through the depth** — on a no-slip bed no marker reaches the bed that a front newly
    wets (the velocity is zero there), so a marker-free layer grows under an advancing front
    and the missing markers sit above the surface, in the fast top of the profile.  The
-   markers of each sub-column (a bin of the markers' lattice along x, w_b = s_x from x = 0:
-   on a graded grid the smallest cell's lattice, which the seeding uses everywhere, so a bin
-   may straddle two columns) are stacked from the bed up in their order in z, each in a slot
-   of its own area: z_r = (r + 1/2) a / w_b for the r-th lowest marker.  x is kept.
+   n markers of each sub-column (a column cut into max(1, round(w/s_x)) bins, the seeding
+   lattice's columns on a uniform grid) are stacked from the bed up in their order in z,
+   in n slots of equal area filling the column's depth η (the one the solver sees,
+   MarkerSet.kernel_depth): z_r = (r + 1/2) η/n for the r-th lowest.  x is kept.
 2. **along the flow** — a spreading flow stretches each lattice column of markers into one
    filament; a grid column then holds a few of them and its count jumps by a filament's
    worth between neighbours: a one-column sawtooth of the depth that the solve barely feels
@@ -26,10 +26,16 @@ undone here, every few steps, in the columns where the material is one layer on 
    through the body's ends and its fluxes limited so that no column gives away more than
    half its area (positivity), and
    the markers are put at the quantiles of the filtered area: in their order in x, the r-th
-   at the x where the cumulative filtered area reaches (r + 1/2) a.  A run where the filter
-   moves less than half a marker's area into or out of every column is left as it is in x
-   (no count would change), so a layer whose depth is already smooth — a pool at rest, a
-   uniform film — keeps its markers' x exactly.
+   at the x where the cumulative filtered area reaches (r + 1/2) a, then at the centre of
+   its sub-column (the seeding lattice's columns), so that the hat kernel of the depth sees
+   the seeding's spread within each column.  A run where no column's
+   count would change (the quantiles' counts are the present ones, or the filter moves at
+   most half a marker's area into or out of every column) is left as it is in x: the counts
+   are whole markers, and an oscillation of a marker or so (the error-diffused counts of a
+   curved bed's seeding, a pool at rest) is their own quantisation, which no placement of
+   whole markers represents better, while remapping for it would stir the layer.  So a layer
+   whose counts are already those of its smooth depth — a pool at rest, a uniform film —
+   keeps its markers' x exactly.
 
 The ends of a run are fronts or the gate, except where the run reaches a closed end of the
 domain (a wall, or a periodic side): there the end columns are remapped too.
@@ -47,6 +53,10 @@ from .cutcell import multivalued_columns
 from .markers import MarkerSet
 
 __all__ = ["redistribute", "runs", "fourth_order_filter", "gapped_columns"]
+
+#: a run is left as it is in x where the filter moves at most this many markers' area into or
+#: out of every column (the quantiles could not change a count by less)
+QUANTUM = 0.5
 
 
 def runs(mask) -> list[tuple[int, int]]:
@@ -121,16 +131,38 @@ def fourth_order_filter(area: np.ndarray, widths: np.ndarray,
     return new
 
 
-def _quantile_x(x_sorted, area, targets, lefts, widths):
-    """x of the markers (sorted in x) at the quantiles of the filtered column areas:
-    marker r at the x where Σ Ã up to it reaches (r + 1/2) a, Ã uniform over each column."""
+def _quantile_counts(m, area, targets):
+    """The number of markers per column that :func:`_quantile_x` puts into each column (m
+    markers of area ``area``; the r-th where the cumulative target reaches (r + 1/2) a)."""
+    c = (np.arange(m) + 0.5) * area
+    cum = np.concatenate([[0.0], np.cumsum(targets)])
+    col = np.clip(np.searchsorted(cum, c, side="right") - 1, 0, len(targets) - 1)
+    return np.bincount(col, minlength=len(targets))
+
+
+def _quantile_x(x_sorted, area, targets, lefts, widths, spacing):
+    """x of the markers (sorted in x) at the quantiles of the filtered column areas: marker
+    r goes into the column where Σ Ã up to it reaches (r + 1/2) a, Ã uniform over each
+    column, and there to the nearest of the column's points of the markers' lattice along x
+    ((b + 1/2) ``spacing``, b whole; the column's centre if it holds none), so that the
+    markers' spread within a column — what the hat kernel of the depth
+    (MarkerSet.kernel_depth) gives the neighbours — is the seeding's and the stacks of the
+    bins are whole."""
     m = len(x_sorted)
     c = (np.arange(m) + 0.5) * area
     cum = np.concatenate([[0.0], np.cumsum(targets)])
     col = np.clip(np.searchsorted(cum, c, side="right") - 1, 0, len(targets) - 1)
     frac = np.where(targets[col] > 0, (c - cum[col]) / np.where(targets[col] > 0,
                                                                  targets[col], 1.0), 0.5)
-    return lefts[col] + np.clip(frac, 0.0, 1.0) * widths[col]
+    left, width = lefts[col], widths[col]
+    # the lattice points strictly inside (one on a column line would be located by rounding)
+    first = np.ceil(left / spacing - 0.5 + 1e-9)
+    last = np.floor((left + width) / spacing - 0.5 - 1e-9)
+    count = last - first + 1
+    x = left + np.clip(frac, 0.0, 1.0) * width
+    snapped = (np.clip(np.floor(np.clip(frac, 0.0, 1.0) * count), 0, count - 1)
+               + first + 0.5) * spacing
+    return np.where(count >= 1, snapped, left + 0.5 * width) if m else x
 
 
 def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
@@ -187,26 +219,39 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
         target = fourth_order_filter(column_area[body], widths[body],
                                      outside=(depth[lo - 1] if lo > a else None,
                                               depth[hi] if hi < b else None))
-        if np.max(np.abs(target - column_area[body])) <= 0.5 * area:
+        if (np.max(np.abs(target - column_area[body])) <= QUANTUM * area
+                or np.array_equal(_quantile_counts(len(sel), area, target),
+                                  per_column[body])):
             continue            # no column's count would change: the markers keep their x
         order = sel[np.lexsort((p[sel, 1], p[sel, 0]))]
-        p[order, 0] = _quantile_x(p[order, 0], area, target, lefts[body], widths[body])
+        p[order, 0] = _quantile_x(p[order, 0], area, target, lefts[body], widths[body],
+                                  spacing_x)
         remapped += len(sel)
     # the markers moved in x may have changed column: locate them again
     i, _ = grid.locate(p)
     sel = np.flatnonzero(single[i])
     if len(sel):
-        # the bins: the markers' lattice along x, from x = 0 (on a graded grid the smallest
-        # cell's, which the seeding uses everywhere; a bin may then straddle two columns)
+        # the material each column holds per unit length (m): the depth the solver sees
+        # (MarkerSet.kernel_depth: the hat, or a graded grid's footprints; on a curved bed
+        # the physical area per unit s, which slot_height maps to logical heights)
+        footprint = MarkerSet(p, area, spacing=(spacing_x, area / spacing_x))
+        depth = footprint.kernel_depth(grid, periodic=periodic, solid=solid)
+        # the bins: the markers' lattice along x, spacing s_x from x = 0 (on a graded grid
+        # the smallest cell's lattice, which the seeding uses everywhere, so a bin may
+        # straddle two columns)
+        ci = i[sel]
         n_bins = max(1, int(np.ceil(grid.length / spacing_x - 1e-9)))
         wb = grid.length / n_bins
         bin_id = np.clip(np.floor(p[sel, 0] / wb), 0, n_bins - 1).astype(np.int64)
         order = np.lexsort((p[sel, 1], bin_id))
         bin_sorted = bin_id[order]
         start = np.searchsorted(bin_sorted, bin_sorted, side="left")
+        stop = np.searchsorted(bin_sorted, bin_sorted, side="right")
         rank = np.arange(len(order)) - start
-        z = (rank + 0.5) * (area / wb)
+        # the bin's n markers fill [0, eta] of their column in n slots of equal area
+        col = ci[order]                 # each marker's own column's depth
+        z = (rank + 0.5) / (stop - start) * depth[col]
         if slot_height is not None:
-            z = slot_height(i[sel][order], z)
+            z = slot_height(col, z)
         p[sel[order], 1] = z
     return p, {"columns": int(single.sum()), "remapped": remapped}

@@ -27,7 +27,7 @@ import pytest
 
 from femchute.bed_geometry import BedCurve, Bend, logical_depth, physical_area, slot_height
 from femchute.curved_markers import diffused_counts, seed_equal_area
-from femchute.markers import OverlayGrid
+from femchute.markers import MarkerSet, OverlayGrid
 from femchute.redistribution import redistribute
 from femchute.surface import ReleasedMaterial, seed_region
 
@@ -240,23 +240,25 @@ def _arc_slots(kappa):
 
 def test_redistribution_on_an_arc_stacks_equal_physical_area():
     """Markers at random in the columns of a layer on the arc, lifted off the bed: the count
-    is kept, every column keeps its markers (no body: two columns) and each bin's r-th
-    marker sits where the physical area below it is (r + 1/2) a/w_b."""
+    is kept, every column keeps its markers (no body: two columns) and each bin's r-th of n
+    markers sits where the physical area below it is (r + 1/2) d/n, d the column's physical
+    depth (the markers' kernel depth, per unit s), i.e. logically higher than on a straight
+    bed (concave)."""
     grid = OverlayGrid(0.02, 0.15, 2, 5)
     kappa = ARC.column_curvature(grid.x_lines)
     rng = np.random.default_rng(2)
     sx, sz = grid.dx / K, grid.dz / K
     n = 2 * K * 12
     p = np.column_stack([rng.uniform(0, grid.length, n), rng.uniform(0.015, 0.06, n)])
+    d = MarkerSet(p, sx * sz, spacing=(sx, sz)).kernel_depth(grid)
     new, _ = redistribute(p, sx * sz, grid, sx, slot_height=_arc_slots(kappa))
     assert len(new) == n
     assert np.array_equal(new[:, 0], p[:, 0])
-    i, _ = grid.locate(new)
     b = np.floor(new[:, 0] / sx).astype(int)
     for k in range(2 * K):
         z = np.sort(new[b == k, 1])
         c = k // K
-        slots = (np.arange(len(z)) + 0.5) * sz                 # (r + 1/2) a / w_b
+        slots = (np.arange(len(z)) + 0.5) / len(z) * d[c]
         assert np.allclose(physical_area(kappa[c], 0.0, z), slots, rtol=0,
                            atol=ROUND_OFF * 0.15)
         assert np.allclose(z, logical_depth(kappa[c], slots), rtol=0, atol=ROUND_OFF * 0.15)
@@ -264,23 +266,28 @@ def test_redistribution_on_an_arc_stacks_equal_physical_area():
         assert np.array_equal(np.argsort(new[b == k, 1]), np.argsort(p[b == k, 1]))
 
 
-def test_a_seeded_layer_on_an_arc_maps_onto_itself_in_depth():
-    """The equal-area seeding and the equal-area slots are the same rows: every column keeps
-    its count and the rows are the seeded ones (ROUND_OFF: the footprints' and the columns'
-    mean curvatures differ by round-off on the arc)."""
+def test_a_seeded_layer_on_an_arc_is_stacked_in_equal_physical_area():
+    """A seeded layer on the arc: every column keeps its count, x is kept (the
+    error-diffused counts are whole markers of the smooth depth: no count would change) and
+    each bin's n markers fill its column's physical depth d (the kernel depth) in n slots of
+    equal physical area."""
     grid = _arc_grid()
     kappa = ARC.column_curvature(grid.x_lines)
     m = seed_region(grid, K, 0.07, None, bed=ARC)
+    d = m.kernel_depth(grid)
     new, info = redistribute(m.positions, m.area, grid, m.spacing[0],
                              slot_height=_arc_slots(kappa))
-    assert info["columns"] == grid.nx and len(new) == m.n
-    i0, _ = grid.locate(m.positions)
-    i1, _ = grid.locate(new)
-    assert np.array_equal(np.bincount(i1, minlength=grid.nx),
-                          np.bincount(i0, minlength=grid.nx))
-    seeded = np.unique(np.round(m.positions[:, 1], 12))
-    stacked = np.unique(np.round(new[:, 1], 12))
-    assert np.allclose(stacked, seeded[:len(stacked)], rtol=0, atol=1e-12)
+    assert info["columns"] == grid.nx and len(new) == m.n and info["remapped"] == 0
+    assert np.array_equal(new[:, 0], m.positions[:, 0])
+    sx = m.spacing[0]
+    b = np.floor(new[:, 0] / sx).astype(int)
+    i, _ = grid.locate(new)
+    for k in np.unique(b):
+        z = np.sort(new[b == k, 1])
+        c = i[b == k][0]
+        slots = (np.arange(len(z)) + 0.5) / len(z) * d[c]
+        assert np.allclose(physical_area(kappa[c], 0.0, z), slots, rtol=0,
+                           atol=ROUND_OFF * 0.15)
 
 
 def test_redistribution_on_a_straight_bed_is_unchanged_to_the_bit():

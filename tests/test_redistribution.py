@@ -93,13 +93,16 @@ def test_a_uniform_layer_maps_onto_itself():
 
 def test_scattered_markers_are_stacked_from_the_bed_and_keep_their_column_counts():
     """Markers at random in a layer's columns, lifted off the bed by a gap: after the
-    stacking each sub-column is the slots (r + 1/2) a/w_b from the bed; the number of
-    markers (the volume) is exact; with no body (two columns) no marker changes column."""
+    stacking each sub-column's n markers fill the depth η of their column (the hat-kernel
+    depth the solver sees, MarkerSet.kernel_depth: x is kept, so η is unchanged) in n slots
+    of equal area, z_r = (r + 1/2) η/n; the number of markers (the volume) is exact; with
+    no body (two columns) no marker changes column."""
     grid = OverlayGrid(0.02, 0.1, 2, 10)
     rng = np.random.default_rng(2)
     sx, sz = grid.dx / K, grid.dz / K
     n = 2 * K * 12
     p = np.column_stack([rng.uniform(0, grid.length, n), rng.uniform(0.015, 0.04, n)])
+    eta = MarkerSet(p, sx * sz, spacing=(sx, sz)).kernel_depth(grid)
     new, _ = redistribute(p, sx * sz, grid, sx)
     assert len(new) == n
     assert np.array_equal(_counts(grid, new), _counts(grid, p))
@@ -107,7 +110,7 @@ def test_scattered_markers_are_stacked_from_the_bed_and_keep_their_column_counts
     b = np.floor(new[:, 0] / sx).astype(int)
     for k in range(2 * K):
         z = np.sort(new[b == k, 1])
-        assert np.allclose(z, (np.arange(len(z)) + 0.5) * sz, rtol=1e-12)
+        assert np.allclose(z, (np.arange(len(z)) + 0.5) / len(z) * eta[k // K], rtol=1e-12)
         # the order in z is kept within a bin
         assert np.array_equal(np.argsort(new[b == k, 1]), np.argsort(p[b == k, 1]))
 
