@@ -14,8 +14,9 @@ import numpy as np
 
 from .registry import Registry
 
-__all__ = ["BedLaw", "NoSlip", "FreeSlip", "Coulomb", "CoulombPaper", "CoulombStick",
-           "Voellmy", "make_bed_law", "register_bed_law", "get_bed_law", "bed_laws",
+__all__ = ["BedLaw", "NoSlip", "NavierContactLine", "FreeSlip", "Coulomb", "CoulombPaper",
+           "CoulombStick", "Voellmy", "CONTACT_LINES", "make_bed_law", "register_bed_law",
+           "get_bed_law", "bed_laws",
            "register_coulomb_model", "coulomb_models"]
 
 BED_LAWS = Registry("basal.law", attr="law")
@@ -75,6 +76,11 @@ class BedLaw:
     def start_step(self, x_old: np.ndarray, dt: float | None = None) -> None:
         """Called once per step with the previous solution (and the step, s)."""
 
+    def start_region(self, region) -> None:
+        """Called once per step, before :meth:`start_step`, with the step's fluid region (a
+        :class:`femchute.cutcell.FluidRegion`): where the material wets the bed.  Nothing
+        here; the declared contact line (:class:`NavierContactLine`) finds its fronts."""
+
     def stick_dofs(self) -> np.ndarray:
         """Additional bed dofs held at zero in this iteration (stuck nodes)."""
         return np.zeros(0, dtype=np.int64)
@@ -99,14 +105,169 @@ class BedLaw:
             raise ValueError(f"bed law {self.name!r} has no state; got {sorted(state)}")
 
 
+#: the values of ``basal.contact_line`` (docs/theory-surface.md, "A declared contact line")
+CONTACT_LINES = ("none", "navier-slip", "navier-slip-everywhere")
+
+
 @register_bed_law
 class NoSlip(BedLaw):
-    """u = w = 0 on the bed."""
+    """u = w = 0 on the bed (with ``basal.contact_line``: :class:`NavierContactLine`)."""
     name = "no-slip"
     law = "no-slip"
 
+    @classmethod
+    def from_case(cls, disc, basal, gravity=None):
+        """The no-slip bed; with ``basal.contact_line`` other than 'none' (for this class
+        itself, not a law derived from it) the Navier slip next to the contact lines."""
+        if cls is NoSlip and basal.contact_line != "none":
+            return NavierContactLine.from_case(disc, basal, gravity)
+        return cls(disc)
+
     def dirichlet_dofs(self):
         return self.disc.bed_dofs()
+
+
+class NavierContactLine(NoSlip):
+    """A no-slip bed with a Navier slip over the wetted bed next to each contact line.
+
+    docs/theory-surface.md, "A declared contact line".  ``basal.law = "no-slip"`` with
+    ``basal.contact_line = "navier-slip"``: w = 0 on the whole bed; in the **slip zone** the
+    tangential traction of the bed on the material is −(ν_eff/ℓ_s) u_b (kinematic), the
+    Robin term +∫_zone (ν_eff/ℓ_s) u_x v_x ds of the weak form (the drag k_D = ν_eff/ℓ_s of
+    :func:`~femchute.discretisation.assembly.bed_coefficients`, ν_eff the lagged effective
+    viscosity of the step's assembly at the bed points), and u_b = 0 elsewhere (the tangential
+    bed dofs outside the zone are :meth:`stick_dofs`).
+
+    A **contact line** is the end of a run of wet bed cells next to a dry bed cell (x-periodic:
+    wrapped; the ends x = 0 and x = L of a bounded domain are walls or an outflow, not contact
+    lines); a bed cell is wet where its bed edge has a wet part (a full fluid cell, or a cut
+    cell whose bed rule has weight, :class:`femchute.cutcell.CutQuadrature`).  The contact
+    point x_c is the end of the wet part of the last wet cell, the zone the wet bed cells of
+    that run that reach within ``width`` (m, ``basal.contact_width`` slip lengths) of x_c —
+    always the last wet cell itself.  ``everywhere`` (``contact_line =
+    "navier-slip-everywhere"``): the zone is the whole wet bed (the classical Navier bed).
+    The tangential dofs released are those of the bed nodes of zone cells that touch no wet
+    bed cell outside the zone (the no-slip bed stays exactly no-slip).  The zone is found
+    anew in every step (:meth:`start_region`) and carries no state.
+    """
+    name = "no-slip (navier-slip contact line)"
+
+    def __init__(self, disc, slip_length, contact_width=5.0, everywhere=False):
+        super().__init__(disc)
+        if disc.mapped:
+            raise ValueError("basal.contact_line: a curved bed is not supported")
+        if not (math.isfinite(slip_length) and slip_length > 0):
+            raise ValueError(f"basal.slip_length = {slip_length!r}: must be finite and > 0")
+        self.slip_length = float(slip_length)                  # ℓ_s, m
+        self.width = float(contact_width) * self.slip_length   # m
+        self.everywhere = bool(everywhere)
+        if everywhere:
+            self.name = "no-slip (navier-slip bed)"
+        self.bed_u = disc.bed_dofs(component=0)
+        self.periodic = disc.representative is not None
+        self._lines = np.asarray(disc.x_lines, dtype=float)
+        self._adjacent = self._adjacent_columns(disc.velocity_dof_locations()[0, self.bed_u])
+        nx = disc.nx
+        #: per bed column: the wet length of its bed edge (m), wet, in the slip zone
+        self.wet_length = np.zeros(nx)
+        self.zone = np.zeros(nx, dtype=bool)
+        #: the contact points of the last :meth:`start_region` (m), and their sides (+1: the
+        #: material lies at x < x_c, the front faces +x; −1: it faces −x)
+        self.contacts = np.zeros(0)
+        self.sides = np.zeros(0, dtype=int)
+        self.released = np.zeros(len(self.bed_u), dtype=bool)
+
+    @classmethod
+    def from_case(cls, disc, basal, gravity=None):
+        return cls(disc, basal.slip_length, basal.contact_width,
+                   everywhere=basal.contact_line == "navier-slip-everywhere")
+
+    def dirichlet_dofs(self):
+        return self.disc.bed_dofs(component=1)
+
+    def _adjacent_columns(self, xs):
+        """(n_bed, 2) the bed columns whose closure holds each bed node (−1: none; an
+        x-periodic end node touches the first and the last column)."""
+        lines, nx = self._lines, len(self._lines) - 1
+        tol = 1e-9 * (lines[-1] - lines[0])
+        k = np.searchsorted(lines, xs - tol)            # first line at or right of x
+        vertex = np.abs(lines[np.minimum(k, nx)] - xs) <= tol
+        left = k - 1                                    # the column left of (or holding) x
+        right = np.where(vertex & (k < nx), k, -1)
+        if self.periodic:
+            left = np.where(vertex & (k == 0), nx - 1, left)
+            right = np.where(vertex & (k == nx), 0, right)
+        return np.column_stack([left, right])
+
+    def start_region(self, region):
+        """The wet bed, the contact points and the slip zone of the step's fluid region, and
+        the tangential bed dofs that slip (:attr:`released`)."""
+        nz, nx = self.disc.nz, self.disc.nx
+        widths = np.diff(self._lines)
+        cells = np.asarray(region.cells, dtype=np.int64)
+        columns = cells[cells % nz == 0] // nz
+        wet_length = np.zeros(nx)
+        wet_length[columns] = widths[columns]
+        cut = region.cut
+        if cut is not None and len(cut.bed_cells):
+            wet_length[cut.bed_cells // nz] = np.asarray(cut.bed_w).sum(axis=1)
+        wet = wet_length > 0
+        zone = wet.copy() if self.everywhere else np.zeros(nx, dtype=bool)
+        contacts, sides = [], []
+        for i in np.flatnonzero(wet):
+            for side in (1, -1):
+                j = i + side
+                if self.periodic:
+                    j %= nx
+                elif not 0 <= j < nx:
+                    continue
+                if wet[j]:
+                    continue
+                x_c = (self._lines[i] + wet_length[i] if side == 1
+                       else self._lines[i + 1] - wet_length[i])
+                contacts.append(x_c)
+                sides.append(side)
+                if not self.everywhere:
+                    self._mark_zone(zone, wet, wet_length, widths, i, side)
+        self.wet_length, self.zone = wet_length, zone
+        self.contacts, self.sides = np.array(contacts), np.array(sides, dtype=int)
+        pad = np.append(zone, False)             # index −1: no column
+        held = np.append(wet & ~zone, False)
+        a, b = self._adjacent[:, 0], self._adjacent[:, 1]
+        self.released = (pad[a] | pad[b]) & ~(held[a] | held[b])
+
+    def _mark_zone(self, zone, wet, wet_length, widths, i, side):
+        """Mark the wet bed cells of the run that ends in column ``i`` (its front facing
+        ``side``) that reach within :attr:`width` of the contact point."""
+        nx = len(zone)
+        zone[i] = True
+        distance = wet_length[i]        # from x_c to the far edge of column i's wet part
+        k = i
+        for _ in range(nx - 1):
+            k = k - side
+            if self.periodic:
+                k %= nx
+            elif not 0 <= k < nx:
+                break
+            if not wet[k] or k == i or distance >= self.width:
+                break
+            zone[k] = True
+            distance += widths[k]
+
+    def stick_dofs(self):
+        return self.bed_u[~self.released]
+
+    def friction(self):
+        """(c_F, k_D, s_N) at the bed points: no Coulomb factor, no drag, and the viscous
+        drag s_N = 1/ℓ_s in the zone's columns (0 elsewhere, where u_b = 0 is held)."""
+        lines, nx = self._lines, len(self._lines) - 1
+        coefficient = np.where(self.zone, 1.0 / self.slip_length, 0.0)
+
+        def navier(xq, ub=None):
+            i = np.clip(np.searchsorted(lines, xq, side="right") - 1, 0, nx - 1)
+            s = coefficient[i]
+            return np.zeros_like(s), None, s
+        return navier
 
 
 @register_bed_law

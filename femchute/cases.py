@@ -238,6 +238,23 @@ class Basal:
                                         "g u_b^2/xi (required for law = 'voellmy', which has "
                                         "the stick state of coulomb_model = 'stick')",
                                         check=POS)
+    contact_line: str = key("none", doc="the contact line of a front on a no-slip bed "
+                            "(law = 'no-slip' only; docs/theory-surface.md, \"A declared "
+                            "contact line\"): 'none' (u_b = 0 on the whole bed); 'navier-slip' "
+                            "(Navier slip u_b = slip_length du/dz, the traction "
+                            "-(nu_eff/slip_length) u_b, over the wet bed cells within "
+                            "contact_width slip lengths of each contact line, no-slip "
+                            "elsewhere); 'navier-slip-everywhere' (the Navier slip on the "
+                            "whole wet bed)", choices=("none", "navier-slip",
+                                                       "navier-slip-everywhere"))
+    slip_length: float = key(None, unit="m", doc="Navier slip length l_s (required for "
+                             "contact_line other than 'none'): a few grain diameters for a "
+                             "granular bed (1-5 d), and small against the flow depth",
+                             check=POS)
+    contact_width: float = key(5.0, doc="width of the slipping bed next to a contact line, in "
+                               "slip lengths (contact_line = 'navier-slip'): the wet bed cells "
+                               "that reach within contact_width * slip_length of the contact "
+                               "point slip, the last wet cell always", check=NONNEG)
 
 
 @dataclass(frozen=True)
@@ -655,6 +672,7 @@ def _check_required_by_choice(case: Case) -> None:
 def _check_consistency(case: Case) -> None:
     """Checks that involve more than one key."""
     _check_required_by_choice(case)
+    _check_contact_line(case)
     g = case.geometry
     for s in case.output.stations:
         if not 0.0 <= s <= g.length:
@@ -697,6 +715,26 @@ def _check_consistency(case: Case) -> None:
         raise CaseError(f"discretisation.overhang = {case.discretisation.overhang!r} is for "
                         "discretisation.surface = 'cut-cell' (whole cells already count every "
                         "cell holding a marker as full)")
+
+
+def _check_contact_line(case: Case) -> None:
+    """``basal.contact_line``: a no-slip bed, a slip length, a straight bed, no walls."""
+    b = case.basal
+    if b.contact_line == "none":
+        return
+    where = f"basal.contact_line = {b.contact_line!r}"
+    if b.law != "no-slip":
+        raise CaseError(f"{where} is for basal.law = 'no-slip', not basal.law = {b.law!r} "
+                        "(a slipping bed law has no contact-line singularity to regularise)")
+    if b.slip_length is None:
+        raise CaseError(f"missing required key basal.slip_length ({where})")
+    if case.geometry.bend_starts:
+        raise CaseError(f"{where}: a curved bed (geometry.bend_starts) is not supported; "
+                        "use basal.contact_line = 'none'")
+    if case.walls is not None and case.walls.positions:
+        raise CaseError(f"{where}: walls across the flow (walls.positions) are not "
+                        "supported (a wet cell next to a wall column would count as a contact "
+                        "line); use basal.contact_line = 'none'")
 
 
 def _check_walls(case: Case) -> None:

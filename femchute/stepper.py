@@ -427,6 +427,7 @@ class BDF(Stepper):
             friction = lambda: self._friction(disc, bed_law.friction(), x_star)  # noqa: E731
         else:
             friction = bed_law.friction
+        bed_law.start_region(region)
         bed_law.start_step(x_old, dt)
         x_new, info = step_sweeps(problem, region, x_star, x_eff, dt_eff, friction)
         if self.history_length:

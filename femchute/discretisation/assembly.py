@@ -29,14 +29,18 @@ def sorted_union(n, *index_arrays) -> np.ndarray:
 
 
 def friction_parts(value):
-    """(c_F, k_D) from what a bed law's friction callable returns at the bed quadrature
-    points: c_F alone (the Coulomb factor, dimensionless) or the pair (c_F, k_D) with k_D
+    """(c_F, k_D, s_N) from what a bed law's friction callable returns at the bed quadrature
+    points: c_F alone (the Coulomb factor, dimensionless), the pair (c_F, k_D) with k_D
     (m/s) the coefficient of the linear drag term ∫_bed k_D u_x v_x ds (the lagged Voellmy
-    drag g |u_b| u_b/ξ, docs/theory-bed.md); k_D is None when not given."""
+    drag g |u_b| u_b/ξ, docs/theory-bed.md), or the triple (c_F, k_D, s_N) with s_N (1/m) the
+    coefficient of the viscous drag ∫_bed s_N ν_eff u_x v_x ds (the Navier slip 1/ℓ_s of a
+    declared contact line, docs/theory-surface.md); k_D and s_N are None when not given."""
     if isinstance(value, tuple):
-        c, k = value
-        return np.asarray(c, dtype=float), None if k is None else np.asarray(k, dtype=float)
-    return np.asarray(value, dtype=float), None
+        c, k, *rest = value
+        s = rest[0] if rest else None
+        return (np.asarray(c, dtype=float), None if k is None else np.asarray(k, dtype=float),
+                None if s is None else np.asarray(s, dtype=float))
+    return np.asarray(value, dtype=float), None, None
 
 
 def has_bed_terms(c, k) -> bool:
@@ -103,13 +107,22 @@ def effective_viscosity(viscosity_of, norm, pressure, where: Callable) -> np.nda
     return nu
 
 
-def bed_coefficients(friction_of, xq, ub):
+def bed_coefficients(friction_of, xq, ub, nu=None):
     """(c_F, k_D) of :func:`friction_parts` from the bed law's ``friction_of(xq, ub)`` at the
     bed points x_q (m, on z = 0) with the slip velocities u_b (m/s), evaluated without
-    numpy's floating-point warnings and checked finite."""
+    numpy's floating-point warnings and checked finite.  A viscous drag s_N (1/m) is added
+    to k_D as s_N ν_eff with ``nu`` the lagged ν_eff (m²/s) of the assembly at the same
+    points (a law that returns s_N with an assembly that passes no ``nu`` is a ValueError)."""
     with np.errstate(all="ignore"):
-        c, k = friction_parts(friction_of(xq, ub))
+        c, k, s = friction_parts(friction_of(xq, ub))
     require_finite(c, "bed friction factor c_F", _on_bed(xq, np.shape(c)))
     if k is not None:
         require_finite(k, "bed drag coefficient k_D", _on_bed(xq, np.shape(k)))
+    if s is not None:
+        require_finite(s, "bed slip coefficient 1/l_s", _on_bed(xq, np.shape(s)))
+        if nu is None:
+            raise ValueError("the bed law returns a viscous drag (Navier slip) but this "
+                             "assembly passes no nu_eff at the bed points")
+        drag = s * np.asarray(nu, dtype=float)
+        k = drag if k is None else k + drag
     return c, k

@@ -190,7 +190,7 @@ def _bed_terms(disc, cut, x_adv, x_old, visc, friction_of, n, zero):
     if friction_of is None:
         return zero, normal
     ubed = np.einsum("ke,ekq->eq", x_old[ud], phx)
-    c, k = bed_coefficients(friction_of, xg[0], ubed)
+    c, k = bed_coefficients(friction_of, xg[0], ubed, nu_b)
     return (operator(c, k) if has_bed_terms(c, k) else zero), normal
 
 

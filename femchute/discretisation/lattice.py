@@ -376,7 +376,7 @@ class StructuredLattice(Discretisation):
         else:
             xq = np.array(fbu.global_coordinates())[0]
             ubed = np.array(fbu.interpolate(x_old[:n_vel]))[0]
-        c, k = bed_coefficients(friction_of, xq, ubed)
+        c, k = bed_coefficients(friction_of, xq, ubed, nu_f)
         friction = bed_operator(c, k) if has_bed_terms(c, k) else zero
         return StepSystem(base, friction, normal, rhs, e["active"])
 

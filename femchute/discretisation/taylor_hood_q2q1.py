@@ -257,7 +257,8 @@ class TaylorHoodQ2Q1(Q2Lattice):
         def friction_for(friction_of):
             if friction_of is None:
                 return zero
-            cks = [bed_coefficients(friction_of, seg["xq"], seg["ubed"]) for seg in segments]
+            cks = [bed_coefficients(friction_of, seg["xq"], seg["ubed"], seg["nu"])
+                   for seg in segments]
             if not any(has_bed_terms(c, k) for c, k in cks):
                 return zero
             return operator(cks)
@@ -702,7 +703,7 @@ class TaylorHoodQ2Q1(Q2Lattice):
             if not points:
                 points.extend([(bed_cells // self.nz)[:, None] * self.dx + r["bx"][None, :],
                                np.einsum("ie,iq->eq", x_old[bud], r["bPhi"])])
-            c, k = bed_coefficients(friction_of, *points)
+            c, k = bed_coefficients(friction_of, *points, nu_b)
             return (self._bed_operator(r, c, nu_b, bud, bpd, n, k) if has_bed_terms(c, k)
                     else zero)
         return friction_for, normal
