@@ -85,6 +85,14 @@ class BedLaw:
         """Additional bed dofs held at zero in this iteration (stuck nodes)."""
         return np.zeros(0, dtype=np.int64)
 
+    def held_dofs(self) -> np.ndarray:
+        """Bed dofs besides the Dirichlet dofs that are zero in this step wherever they lie,
+        wet or dry: the velocity extension (:meth:`femchute.surface.FreeSurface.extend`)
+        takes them as known, as it takes the Dirichlet dofs.  None here (a stuck node of the
+        stick Coulomb model is stuck only while it is wet); the tangential bed dofs of a
+        no-slip bed outside its slip zone (:class:`NavierContactLine`)."""
+        return np.zeros(0, dtype=np.int64)
+
     def friction(self):
         """Callable (x_q, u_b_old) -> c_F at bed quadrature points, or None; it may return
         (c_F, k_D) with a drag coefficient k_D (m/s) of the term ∫_bed k_D u_x v_x ds."""
@@ -256,6 +264,12 @@ class NavierContactLine(NoSlip):
 
     def stick_dofs(self):
         return self.bed_u[~self.released]
+
+    def held_dofs(self):
+        """The tangential bed dofs outside the slip zone, wet or dry: u_b = 0 there as on the
+        no-slip bed, so that the velocity extended into the dry cells ahead of a front is
+        that of the no-slip bed (which fixes all the bed dofs)."""
+        return self.stick_dofs()
 
     def friction(self):
         """(c_F, k_D, s_N) at the bed points: no Coulomb factor, no drag, and the viscous

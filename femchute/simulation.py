@@ -340,7 +340,10 @@ class Simulation:
                 self.timings[k] += info.timings[k]
             self.solves += info.solves
             self.active_dofs = info.active_dofs
-            x = self.surface.extend(self.disc, x_new, info.active, self.fixed)
+            held = self.bed.held_dofs()
+            x = self.surface.extend(self.disc, x_new, info.active,
+                                    np.concatenate([self.fixed, held]) if len(held)
+                                    else self.fixed)
             courant = dt * self.courant_rate(x=x)
             if saved is None or not np.isfinite(courant) or courant <= 1.0:
                 break
