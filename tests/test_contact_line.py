@@ -60,6 +60,44 @@ def velocity_dofs(sim):
 
 
 # ------------------------------------------------------------------- the exact film
+SCHEMES = {"q2q1": {}, "p2p1": {"discretisation": {"scheme": "taylor-hood-p2p1"}},
+           "q2p1disc": {"discretisation": {"scheme": "q2-p1disc"}},
+           "q2q1-graded": {"mesh": {"nz": 8, "z_breaks": [0.3], "z_cells": [4, 4],
+                                    "z_ratios": [0.5, 1.0]}}}
+
+
+@pytest.mark.parametrize("scheme", sorted(SCHEMES))
+def test_navier_film_is_exact_for_every_pair(scheme):
+    """The film of :func:`test_navier_film_is_exact` (ℓ_s = 0.05 m) with each element pair
+    and a graded Q2–Q1 grid: every bed assembly passes ν_eff to the Navier drag (P2 and Q2
+    hold the quadratic, P1/Q1 the linear pressure: exact, measured ≤ 2.4e-14)."""
+    basal = {"law": "no-slip", "contact_line": "navier-slip-everywhere",
+             "slip_length": 0.05}
+    sim = build(layer(NEWTONIAN, basal=basal, **SCHEMES[scheme]))
+    sim.steady_state(max_iterations=50, tolerance=1e-12)
+    _, z, u = velocity_dofs(sim)
+    np.testing.assert_allclose(u, film(z, 0.05), rtol=0, atol=ROUNDOFF * film(1.0, 0.05))
+
+
+def test_fast_and_generic_assemblies_agree_on_the_navier_drag():
+    """∫ s_N ν_eff u_x v_x ds over the wet parts of cut bed edges (a rough cut region, a
+    non-Newtonian ν_eff): the fast Q2–Q1 and the generic assembly agree to round-off
+    (tests/test_cut_pairs.py's bound), and the term is there."""
+    from test_cut_pairs import ROUND_OFF, _rough_region, assert_assemblies_agree
+    rng = np.random.default_rng(1)
+    d = TaylorHoodQ2Q1(0.6, 0.2, 6, 4)
+    region = _rough_region(d, rng)
+    assert len(region.cut.bed_cells) > 0
+    x_adv, x_old = rng.normal(size=d.n_dofs), rng.normal(size=d.n_dofs)
+
+    def navier(xq, ub):
+        return np.zeros_like(xq), None, 1.0 / (0.01 + xq)
+    args = (x_adv, x_old, 0.01, (3.0, -9.0), lambda D: 0.01 + 0.02 / (D + 0.1), navier)
+    fast = d.assemble(region, *args)
+    assert_assemblies_agree(fast, d.assemble_generic(region, *args), ROUND_OFF)
+    assert abs(fast.friction).max() > 0.0
+
+
 @pytest.mark.parametrize("slip_length", [0.05, 0.01, 1e-3])
 def test_navier_film_is_exact(slip_length):
     """ζ = 0.43 rad, ν = 0.1 m²/s, h = g = 1: u(z) at every x-velocity dof to round-off, the
