@@ -65,6 +65,7 @@ class ExtrapolatedEuler(Stepper):
         info = StepInfo()
 
         def euler(x, h):              # one backward-Euler step of length h from x
+            problem.bed.start_region(region)
             problem.bed.start_step(x, h)
             x_new, part = step_sweeps(problem, region, x, x, h, problem.bed.friction)
             info.solves += part.solves

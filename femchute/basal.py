@@ -95,7 +95,9 @@ class BedLaw:
 
     def friction(self):
         """Callable (x_q, u_b_old) -> c_F at bed quadrature points, or None; it may return
-        (c_F, k_D) with a drag coefficient k_D (m/s) of the term ∫_bed k_D u_x v_x ds."""
+        (c_F, k_D) with a drag coefficient k_D (m/s) of the term ∫_bed k_D u_x v_x ds, or
+        (c_F, k_D, s_N) with a viscous drag s_N (1/m) of ∫_bed s_N ν_eff u_x v_x ds
+        (:func:`femchute.discretisation.assembly.friction_parts`)."""
         return None
 
     def update(self, x, reaction, normal_force, active) -> bool:
@@ -144,7 +146,7 @@ class NavierContactLine(NoSlip):
     Robin term +∫_zone (ν_eff/ℓ_s) u_x v_x ds of the weak form (the drag k_D = ν_eff/ℓ_s of
     :func:`~femchute.discretisation.assembly.bed_coefficients`, ν_eff the lagged effective
     viscosity of the step's assembly at the bed points), and u_b = 0 elsewhere (the tangential
-    bed dofs outside the zone are :meth:`stick_dofs`).
+    bed dofs outside the zone, wet or dry, are :meth:`stick_dofs` and :meth:`held_dofs`).
 
     A **contact line** is the end of a run of wet bed cells next to a dry bed cell (x-periodic:
     wrapped; the ends x = 0 and x = L of a bounded domain are walls or an outflow, not contact
