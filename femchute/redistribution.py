@@ -26,7 +26,10 @@ undone here, every few steps, in the columns where the material is one layer on 
    through the body's ends and its fluxes limited so that no column gives away more than
    half its area (positivity), and
    the markers are put at the quantiles of the filtered area: in their order in x, the r-th
-   at the x where the cumulative filtered area reaches (r + 1/2) a, then at the centre of
+   at the x where the cumulative filtered area reaches (r + 1/2) a — only in the stretches of
+   columns between which markers must cross (the faces where the cumulative counts of the
+   quantiles and of the markers differ), so a single count that changes in a deposit moves
+   the markers of two columns, not of the whole run — then at the centre of
    its sub-column (the seeding lattice's columns), so that the hat kernel of the depth sees
    the seeding's spread within each column.  A run where no column's
    count would change (the quantiles' counts are the present ones, or the filter moves at
@@ -219,14 +222,25 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
         target = fourth_order_filter(column_area[body], widths[body],
                                      outside=(depth[lo - 1] if lo > a else None,
                                               depth[hi] if hi < b else None))
+        wanted = _quantile_counts(len(sel), area, target)
         if (np.max(np.abs(target - column_area[body])) <= QUANTUM * area
-                or np.array_equal(_quantile_counts(len(sel), area, target),
-                                  per_column[body])):
+                or np.array_equal(wanted, per_column[body])):
             continue            # no column's count would change: the markers keep their x
-        order = sel[np.lexsort((p[sel, 1], p[sel, 0]))]
-        p[order, 0] = _quantile_x(p[order, 0], area, target, lefts[body], widths[body],
-                                  spacing_x)
-        remapped += len(sel)
+        # only the stretches of columns between which markers must cross are remapped (a
+        # face carries the difference of the cumulative counts): elsewhere x is kept
+        carries = np.cumsum(wanted - per_column[body])[:-1] != 0
+        starts = np.concatenate([[0], np.flatnonzero(~carries) + 1])
+        stops = np.concatenate([np.flatnonzero(~carries) + 1, [len(body)]])
+        for s0, s1 in zip(starts, stops):
+            if s1 - s0 < 2:
+                continue
+            cols = body[s0:s1]
+            seg = sel[(i[sel] >= cols[0]) & (i[sel] <= cols[-1])]
+            t = target[s0:s1] * (len(seg) * area / target[s0:s1].sum())
+            order = seg[np.lexsort((p[seg, 1], p[seg, 0]))]
+            p[order, 0] = _quantile_x(p[order, 0], area, t, lefts[cols], widths[cols],
+                                      spacing_x)
+            remapped += len(seg)
     # the markers moved in x may have changed column: locate them again
     i, _ = grid.locate(p)
     sel = np.flatnonzero(single[i])

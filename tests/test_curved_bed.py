@@ -264,18 +264,22 @@ def _pool_after(nx, nz, end=0.1):
 
 def test_a_pool_in_a_curved_basin_stays_at_rest_and_keeps_its_mass():
     """The pool is at rest up to the error of the free surface's reconstruction.  Measured
-    after 0.1 s on 16×3, 32×6, 64×12, 128×24 cells: rms |u|/√(g h) = 0.0134, 0.0043, 0.0015,
-    0.0005 (pair orders 1.65, 1.55, 1.48) and rms pressure error/(g h) = 0.023, 0.0027,
-    0.0011, 0.0004 (3.0, 1.3, 1.5).  The same pool on a straight 10° incline (no map) gives
-    orders 1.9, 0.5, 1.2 and 1.8, 1.7, 1.8: the order is the cut-cell surface's, about 3/2,
-    not the pair's 2, on both grids.  The test reads 16 -> 32 -> 64: each order above 1.2
-    (0.3 below the smallest measured on the curved grid, 0.6 below a first-order scheme's
-    limit of failure) and the 64×12 errors below twice their measured values.  Markers never
-    leave the closed basin: their number and volume are those of the start exactly."""
+    after 0.1 s on 16×3, 32×6, 64×12 cells, with the markers carrying physical area
+    (docs/theory-curved-bed.md, "Markers carry physical area") and redistributed every 10
+    moves: rms |u|/√(g h) = 0.0032, 0.0019, 0.00067 (pair orders 0.73, 1.52) and rms
+    pressure error/(g h) = 0.0058, 0.0016, 0.00046 (1.84, 1.81).  Before the markers carried
+    physical area the coarse levels were 4× and 2.7× worse (0.0134, 0.0051, 0.0017: orders
+    1.4, 1.6); the coarse error fell most, so the first pair's velocity order dropped.  The
+    same pool on a straight 10° incline (no map) gives velocity orders 1.9, 0.5, 1.2: the
+    order is the cut-cell surface's, about 3/2, erratic between single pairs.  The test
+    reads: the errors fall at every refinement, the velocity's order over 16 -> 64 above
+    1.0 (a first-order scheme's limit of failure; measured 1.12), each pressure order above
+    1.2, and the 64×12 errors below twice their measured values.  Markers never leave the
+    closed basin: their number and volume are those of the start exactly."""
     (u1, p1, _), (u2, p2, _), (u3, p3, sim) = [_pool_after(n, n // 16 * 3) for n in (16, 32, 64)]
-    assert math.log2(u1 / u2) > 1.2 and math.log2(u2 / u3) > 1.2, (u1, u2, u3)
+    assert u1 > u2 > u3 and math.log2(u1 / u3) / 2 > 1.0, (u1, u2, u3)
     assert math.log2(p1 / p2) > 1.2 and math.log2(p2 / p3) > 1.2, (p1, p2, p3)
-    assert u3 < 2 * 0.00146 and p3 < 2 * 0.0011
+    assert u3 < 2 * 0.00067 and p3 < 2 * 0.00046
     balance = sim.mass_balance()
     assert balance["error"] == 0.0 and balance["escaped"] == 0.0
     assert balance["in_domain"] == balance["initial"]

@@ -98,12 +98,12 @@ def test_similarity_constants():
 
 #: the no-slip front's lag: with the markers redistributed over the material
 #: (femchute/redistribution.py: no marker-free layer under the front, none lifted into the
-#: fast top) the moment extent is −1.7 % of x_N at t = 2 s and −0.5 % at 8 s on 60 × 12 (the
+#: fast top) the moment extent is −1.8 % of x_N at t = 2 s and −0.5 % at 8 s on 60 × 12 (the
 #: same on 120 × 24: not a mesh error), so the fitted exponent is 0.209, not 1/5 ± 0.009: a
 #: no-slip front moves only as fast as its contact line's regularisation lets it
 #: (docs/theory-surface.md, "The markers are the material")
 FRONT_LAG = pytest.mark.xfail(strict=True, reason=(
-    "known defect, not yet fixed: the no-slip front lags early (x_moment/x_N - 1 = -1.7 % at "
+    "known defect, not yet fixed: the no-slip front lags early (x_moment/x_N - 1 = -1.8 % at "
     "2 s, -0.5 % at 8 s, 60x12 and 120x24), so the exponent over 2-8 s is 0.209"))
 
 
@@ -148,7 +148,7 @@ def test_gravity_current_markers_stay_uniform_through_the_depth(gravity_current)
     bottom quarter of the depth holds 25 % of the markers' area within 1.5 % (slot-weighted,
     femchute.surface_quality.depth_distribution).  The redistribution stacks every bin
     exactly (0.500, 25 %) every 10 moves; what is left is the shear of the ≤ 10 moves since
-    the last one and the kernel's smoothing of η (measured 0.5002, 25.1 %).  Without it the
+    the last one and the kernel's smoothing of η (measured 0.4998, 24.9 %).  Without it the
     no-slip bed's marker-free layer put the mean at 0.60."""
     from femchute.surface_quality import depth_distribution
     sim, _ = gravity_current
