@@ -161,6 +161,7 @@ def _run(args) -> int:
     from .rundir import RunDirectoryError
     from .loop import SimulationError
     from .run import run_case
+    from .scales import case_time_scale
     started = time.time() - 1.0
     resume = args.resume
     case = _load(args, resume)
@@ -182,7 +183,8 @@ def _run(args) -> int:
                    f"({mb['relative_error']:.2%} of the inflow: inflow not yet emitted as "
                    f"markers, bound {mb['bound_injection']:.2e} m^2)")
     print(f"{case.case.name}: finished t = {summary['t_end']:.4g} s "
-          f"(t/T = {summary['t_end_hat']:.3f}) in {summary['steps']} steps, "
+          f"({case_time_scale(case)[1]} = {summary['t_end_scaled']:.3f}) "
+          f"in {summary['steps']} steps, "
           f"{summary['wall_time_s']:.1f} s wall{balance}; outputs in {out}")
     return 0
 

@@ -21,7 +21,7 @@ import math
 import sys
 import time
 
-from .scales import time_scale
+from .scales import case_time_scale
 
 #: fraction of the elapsed wall time over which the recent rate is measured
 RECENT = 0.25
@@ -30,7 +30,8 @@ RECENT = 0.25
 class Progress:
     def __init__(self, case, stream=None, interval=0.5, width=24, file_step=0.05,
                  clock=time.perf_counter):
-        self.T = time_scale(case.geometry.length, case.geometry.gravity)
+        #: the case's own time scale (s) and the name of t over it (scales.case_time_scale)
+        self.T, self.t_name = case_time_scale(case)
         self.stream = stream or sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.interval = interval
@@ -101,7 +102,7 @@ class Progress:
         bar = "#" * int(frac * self.width) + "." * (self.width - int(frac * self.width))
         eta = "--:--" if not math.isfinite(left) else f"{int(left // 60)}:{int(left % 60):02d}"
         eta = f"≥ {eta}" if self.slowing and math.isfinite(left) else eta
-        line = (f"[{bar}] t = {t:.4f}/{t_end:.4f} s (t/T = {t / self.T:.2f})  "
+        line = (f"[{bar}] t = {t:.4f}/{t_end:.4f} s ({self.t_name} = {t / self.T:.2f})  "
                 f"dt = {dt:.2e} s  step {steps}  left {eta}")
         self.stream.write(f"\r{line} " if self.tty else f"{line}\n")
         self.stream.flush()

@@ -556,9 +556,11 @@ SUMMARY_KEYS = ("status", "message", "solver", "scheme", "time_scheme", "linear_
                 "timings_s", "mass_balance")
 #: keys a summary may have besides: ``markers`` (chutes), ``active_set_unconverged_steps``
 #: (the stick bed law), ``x_front`` (the flow front), ``details`` (a dict of what only one
-#: solver has), ``walls`` (a list, one dict per wall across the flow: femchute.walls)
+#: solver has), ``walls`` (a list, one dict per wall across the flow: femchute.walls),
+#: ``time_scale_s`` and ``t_end_scaled`` (the case's own time scale and t over it:
+#: femchute.scales.case_time_scale)
 SUMMARY_OPTIONAL_KEYS = ("markers", "active_set_unconverged_steps", "x_front", "h_max",
-                         "details", "run_id", "walls")
+                         "details", "run_id", "walls", "time_scale_s", "t_end_scaled")
 #: keys of every summary's ``mass_balance`` (m² per unit width; more are allowed, e.g. the
 #: FEM's ``injected`` and ``bound_injection``, the FD's ``pending``)
 MASS_BALANCE_KEYS = ("inflow", "outflow", "escaped", "in_domain", "initial", "error",

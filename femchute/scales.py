@@ -31,6 +31,17 @@ def time_scale(length: float, gravity: float) -> float:
     return math.sqrt(length / gravity)
 
 
+def case_time_scale(case) -> tuple[float, str]:
+    """The case's own time scale (s) and the name of t over it: a released column, layer or
+    pool falls over √(H0/g), H0 its initial depth (``initial.depth``; t* = t√(g/H0), the
+    collapse literature's scale); a chute runs over the paper's T = √(L/g) (t̂ = t/T)."""
+    g = case.geometry.gravity
+    if case.kind == "release" and getattr(case, "initial", None) is not None \
+            and case.initial.depth:
+        return math.sqrt(case.initial.depth / g), "t*"
+    return time_scale(case.geometry.length, g), "t/T"
+
+
 def velocity_scale(length: float, gravity: float) -> float:
     """U = sqrt(g L) (m/s), computed as such (not as L/T, which differs in the last bit)."""
     return math.sqrt(gravity * length)

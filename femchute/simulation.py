@@ -31,7 +31,7 @@ from .loop import SimulationError
 from .grading import mesh_lines
 from .markers import OverlayGrid
 from .rheology import make_rheology, needs_pressure
-from .scales import time_scale
+from .scales import case_time_scale, time_scale
 from .stepper import StepProblem, get_stepper
 from .surface import make_surface
 from .walls import make_walls
@@ -492,6 +492,8 @@ class Simulation:
             time_scheme=self.stepper.name, linear_solver=self.solver, version=__version__,
             case=self.case.case.name, kind=self.kind, bed_law=self.bed.name, t_end=self.t,
             t_end_hat=self.t / time_scale(self.case.geometry.length, self.case.geometry.gravity),
+            time_scale_s=case_time_scale(self.case)[0],
+            t_end_scaled=self.t / case_time_scale(self.case)[0],
             steps=self.steps,
             solves=self.solves, dofs=self.disc.n_dofs, active_dofs=int(self.active_dofs),
             cells=self.disc.ncells, dt_min=self.dt_range[0] if self.steps else None,

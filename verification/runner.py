@@ -16,7 +16,7 @@ import numpy as np
 
 from femchute.rundir import STATION_COLUMNS, make_summary, read_run
 from femchute.loop import SimulationError
-from femchute.scales import time_scale
+from femchute.scales import case_time_scale, time_scale
 from femchute.run import run_loop
 from femchute.writers import default_output_dir
 
@@ -244,6 +244,7 @@ def _summary(case, s, status, message, rec, wall) -> dict:
         time_scheme="explicit-euler", linear_solver="superlu", version=__version__,
         case=case.case.name, kind=case.kind, bed_law=_bed_law(s), t_end=s.t,
         t_end_hat=s.t / time_scale(case.geometry.length, case.geometry.gravity),
+        time_scale_s=case_time_scale(case)[0], t_end_scaled=s.t / case_time_scale(case)[0],
         steps=s.steps, solves=s.steps, dofs=3 * cells, active_dofs=3 * s.flags.n_fluid,
         cells=cells, dt_min=float(dts.min()) if len(dts) else None,
         dt_max=float(dts.max()) if len(dts) else None, wall_time_s=wall,
