@@ -30,8 +30,8 @@ undone here, every few steps, in the columns where the material is one layer on 
    columns between which markers must cross (the faces where the cumulative counts of the
    quantiles and of the markers differ), so a single count that changes in a deposit moves
    the markers of two columns, not of the whole run — then at the centre of
-   its sub-column (the seeding lattice's columns), so that the hat kernel of the depth sees
-   the seeding's spread within each column.  A run where no column's
+   its sub-column (each column cut into round(w/s_x) equal bins), so that the hat kernel
+   of the depth sees the same spread within every column.  A run where no column's
    count would change (the quantiles' counts are the present ones, or the filter moves at
    most half a marker's area into or out of every column) is left as it is in x: the counts
    are whole markers, and an oscillation of a marker or so (the error-diffused counts of a
@@ -146,26 +146,23 @@ def _quantile_counts(m, area, targets):
 def _quantile_x(x_sorted, area, targets, lefts, widths, spacing):
     """x of the markers (sorted in x) at the quantiles of the filtered column areas: marker
     r goes into the column where Σ Ã up to it reaches (r + 1/2) a, Ã uniform over each
-    column, and there to the nearest of the column's points of the markers' lattice along x
-    ((b + 1/2) ``spacing``, b whole; the column's centre if it holds none), so that the
-    markers' spread within a column — what the hat kernel of the depth
-    (MarkerSet.kernel_depth) gives the neighbours — is the seeding's and the stacks of the
-    bins are whole."""
+    column, and there to the centre of its sub-column (the column cut into
+    n_b = max(1, round(w/``spacing``)) equal bins), so that the markers' spread within a
+    column — what the hat kernel of the depth (MarkerSet.kernel_depth) gives the neighbours —
+    is the seeding's, the same in every column.  (The nearest points of the global lattice
+    (b + 1/2) s_x would not do: a seeded release column's s_x is its own width over a whole
+    number of marker columns, a few per cent off Δx/k, so every ~1/(k·that) columns one
+    holds a lattice point fewer, and the hat kernel's depth dips there: measured every 8
+    columns on the a = 6.26 collapse, s_x = 1.022 Δx/k.)"""
     m = len(x_sorted)
     c = (np.arange(m) + 0.5) * area
     cum = np.concatenate([[0.0], np.cumsum(targets)])
     col = np.clip(np.searchsorted(cum, c, side="right") - 1, 0, len(targets) - 1)
     frac = np.where(targets[col] > 0, (c - cum[col]) / np.where(targets[col] > 0,
                                                                  targets[col], 1.0), 0.5)
-    left, width = lefts[col], widths[col]
-    # the lattice points strictly inside (one on a column line would be located by rounding)
-    first = np.ceil(left / spacing - 0.5 + 1e-9)
-    last = np.floor((left + width) / spacing - 0.5 - 1e-9)
-    count = last - first + 1
-    x = left + np.clip(frac, 0.0, 1.0) * width
-    snapped = (np.clip(np.floor(np.clip(frac, 0.0, 1.0) * count), 0, count - 1)
-               + first + 0.5) * spacing
-    return np.where(count >= 1, snapped, left + 0.5 * width) if m else x
+    bins = np.maximum(1, np.rint(widths / spacing)).astype(np.int64)[col]
+    sub = np.minimum(np.floor(np.clip(frac, 0.0, 1.0) * bins), bins - 1)
+    return lefts[col] + (sub + 0.5) / bins * widths[col]
 
 
 def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
