@@ -18,7 +18,9 @@ undone here, every few steps, in the columns where the material is one layer on 
    worth between neighbours: a one-column sawtooth of the depth that the solve barely feels
    (the Q1 pressure lives on the column edges).  In the body of each run of single-valued
    columns (``end_columns`` left alone at each end: fronts, the gate) the column areas A_i
-   are filtered by the mass-exact fourth-order filter
+   of the depth the solver sees (MarkerSet.kernel_depth, not the counts, which jump by a
+   lattice column's markers as one crosses a column line of a uniform stream) are filtered
+   by the mass-exact fourth-order filter
    Ã = A − δ⁴A/16 (δ² the second difference; the one-column mode is removed) where the
    second difference oscillates, and nowhere else (:func:`fourth_order_filter`: a smooth
    profile, a kink, a deposit's edge are kept — the [1 2 1]/4 filter, or an unlimited δ⁴
@@ -26,19 +28,11 @@ undone here, every few steps, in the columns where the material is one layer on 
    through the body's ends and its fluxes limited so that no column gives away more than
    half its area (positivity), and
    the markers are put at the quantiles of the filtered area: in their order in x, the r-th
-   at the x where the cumulative filtered area reaches (r + 1/2) a — only in the stretches of
-   columns between which markers must cross (the faces where the cumulative counts of the
-   quantiles and of the markers differ), so a single count that changes in a deposit moves
-   the markers of two columns, not of the whole run — then at the centre of
-   its sub-column (each column cut into round(w/s_x) equal bins), so that the hat kernel
-   of the depth sees the same spread within every column.  A run where no column's
-   count would change (the quantiles' counts are the present ones, or the filter moves at
-   most half a marker's area into or out of every column) is left as it is in x: the counts
-   are whole markers, and an oscillation of a marker or so (the error-diffused counts of a
-   curved bed's seeding, a pool at rest) is their own quantisation, which no placement of
-   whole markers represents better, while remapping for it would stir the layer.  So a layer
-   whose counts are already those of its smooth depth — a pool at rest, a uniform film —
-   keeps its markers' x exactly.
+   at the x where the cumulative filtered area reaches (r + 1/2) a, then at the centre of
+   its sub-column (each column cut into round(w/s_x) equal bins) — only in the stretches of
+   columns whose area the filter changes by more than half a marker, and their neighbours
+   (through whose faces the markers cross); elsewhere x is kept, so a deposit at rest, a
+   uniform stream, a pool in a curved basin keep their markers' x exactly.
 
 The ends of a run are fronts or the gate, except where the run reaches a closed end of the
 domain (a wall, or a periodic side): there the end columns are remapped too.
@@ -57,8 +51,8 @@ from .markers import MarkerSet
 
 __all__ = ["redistribute", "runs", "fourth_order_filter", "gapped_columns"]
 
-#: a run is left as it is in x where the filter moves at most this many markers' area into or
-#: out of every column (the quantiles could not change a count by less)
+#: a column is remapped in x only where the filter moves more than this many markers' area
+#: into or out of it (the quantiles could not change a count by less)
 QUANTUM = 0.5
 
 
@@ -134,15 +128,6 @@ def fourth_order_filter(area: np.ndarray, widths: np.ndarray,
     return new
 
 
-def _quantile_counts(m, area, targets):
-    """The number of markers per column that :func:`_quantile_x` puts into each column (m
-    markers of area ``area``; the r-th where the cumulative target reaches (r + 1/2) a)."""
-    c = (np.arange(m) + 0.5) * area
-    cum = np.concatenate([[0.0], np.cumsum(targets)])
-    col = np.clip(np.searchsorted(cum, c, side="right") - 1, 0, len(targets) - 1)
-    return np.bincount(col, minlength=len(targets))
-
-
 def _quantile_x(x_sorted, area, targets, lefts, widths, spacing):
     """x of the markers (sorted in x) at the quantiles of the filtered column areas: marker
     r goes into the column where Σ Ã up to it reaches (r + 1/2) a, Ã uniform over each
@@ -198,15 +183,12 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
     if solid is not None:
         single &= ~np.asarray(solid, dtype=bool)
     widths, lefts = grid.widths, grid.x_lines[:-1]
-    # the column areas the filter smooths: the counts' on a uniform grid; on a graded one
-    # the markers' footprints' (MarkerSet.kernel_depth: the depth the solver sees), since
-    # there the lattice of the seeding straddles the columns and the counts jump by a
-    # lattice column's markers where the depth is smooth
-    if grid.graded:
-        footprint = MarkerSet(p, area, spacing=(spacing_x, area / spacing_x))
-        column_area = footprint.kernel_depth(grid, periodic=periodic, solid=solid) * widths
-    else:
-        column_area = per_column * area
+    # the column areas the filter smooths: those of the depth the solver sees
+    # (MarkerSet.kernel_depth: the hat kernel, a graded grid's footprints), not the counts',
+    # which jump by a lattice column's markers each time one crosses a column line of a
+    # stream that is uniform (a translating lattice: the counts alternate, the depth does not)
+    footprint = MarkerSet(p, area, spacing=(spacing_x, area / spacing_x))
+    column_area = footprint.kernel_depth(grid, periodic=periodic, solid=solid) * widths
     remapped = 0
     for a, b in runs(single):
         lo = a if (a == 0 and closed_ends[0]) else a + end_columns
@@ -219,16 +201,16 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
         target = fourth_order_filter(column_area[body], widths[body],
                                      outside=(depth[lo - 1] if lo > a else None,
                                               depth[hi] if hi < b else None))
-        wanted = _quantile_counts(len(sel), area, target)
-        if (np.max(np.abs(target - column_area[body])) <= QUANTUM * area
-                or np.array_equal(wanted, per_column[body])):
-            continue            # no column's count would change: the markers keep their x
-        # only the stretches of columns between which markers must cross are remapped (a
-        # face carries the difference of the cumulative counts): elsewhere x is kept
-        carries = np.cumsum(wanted - per_column[body])[:-1] != 0
-        starts = np.concatenate([[0], np.flatnonzero(~carries) + 1])
-        stops = np.concatenate([np.flatnonzero(~carries) + 1, [len(body)]])
-        for s0, s1 in zip(starts, stops):
+        # only the stretches of columns whose area the filter changes by more than half a
+        # marker (and their neighbours, through whose faces the markers cross) are remapped:
+        # elsewhere x is kept (a deposit at rest, a uniform stream)
+        need = np.abs(target - column_area[body]) > QUANTUM * area
+        if not need.any():
+            continue
+        grown = need.copy()
+        grown[1:] |= need[:-1]
+        grown[:-1] |= need[1:]
+        for s0, s1 in runs(grown):
             if s1 - s0 < 2:
                 continue
             cols = body[s0:s1]

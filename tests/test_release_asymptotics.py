@@ -148,7 +148,7 @@ def test_gravity_current_markers_stay_uniform_through_the_depth(gravity_current)
     bottom quarter of the depth holds 25 % of the markers' area within 1.5 % (slot-weighted,
     femchute.surface_quality.depth_distribution).  The redistribution stacks every bin
     exactly (0.500, 25 %) every 10 moves; what is left is the shear of the ≤ 10 moves since
-    the last one and the kernel's smoothing of η (measured 0.4998, 24.9 %).  Without it the
+    the last one and the kernel's smoothing of η (measured 0.4987, 25.1 %).  Without it the
     no-slip bed's marker-free layer put the mean at 0.60."""
     from femchute.surface_quality import depth_distribution
     sim, _ = gravity_current
