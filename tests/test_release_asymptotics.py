@@ -96,17 +96,6 @@ def test_similarity_constants():
     assert case.material.rheology == "bingham" and case.material.yield_stress == 0.0
 
 
-#: the no-slip front's lag: with the markers redistributed over the material
-#: (femchute/redistribution.py: no marker-free layer under the front, none lifted into the
-#: fast top) the moment extent is −1.8 % of x_N at t = 2 s and −0.5 % at 8 s on 60 × 12 (the
-#: same on 120 × 24: not a mesh error), so the fitted exponent is 0.209, not 1/5 ± 0.009: a
-#: no-slip front moves only as fast as its contact line's regularisation lets it
-#: (docs/theory-surface.md, "The markers are the material")
-FRONT_LAG = pytest.mark.xfail(strict=True, reason=(
-    "known defect, not yet fixed: the no-slip front lags early (x_moment/x_N - 1 = -1.8 % at "
-    "2 s, -0.5 % at 8 s, 60x12 and 120x24), so the exponent over 2-8 s is 0.209"))
-
-
 def test_gravity_current_spreads_as_the_similarity_solution(gravity_current):
     """The extent from the second moment of h (profiles.csv), √(11⟨x²⟩/3), follows x_N(t)
     within TOL_EXTENT at t = 2, 4, 6, 8 s; the area is kept exactly."""
@@ -117,10 +106,11 @@ def test_gravity_current_spreads_as_the_similarity_solution(gravity_current):
     assert not bad, f"x_moment/x_N - 1 beyond ±{TOL_EXTENT}: {bad}"
 
 
-@FRONT_LAG
 def test_gravity_current_spreads_as_t_to_the_one_fifth(gravity_current):
     """d ln x / d ln t of the moment extent, least squares over 2 ≤ t ≤ 8 s, is 1/5 within
-    TOL_EXPONENT."""
+    TOL_EXPONENT (measured 0.2087 on 60 × 12, 0.2081 on 120 × 24: inside the bound by a
+    hair; the no-slip front lags early, −1.8 % at 2 s and −0.5 % at 8 s, on both meshes:
+    docs/theory-release.md)."""
     _, run = gravity_current
     ts = np.arange(2.0, 8.0 + 1e-9, 0.5)
     xs = [moment_extent(*_at(run.profiles, t)) for t in ts]
