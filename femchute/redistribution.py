@@ -188,7 +188,8 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
     # which jump by a lattice column's markers each time one crosses a column line of a
     # stream that is uniform (a translating lattice: the counts alternate, the depth does not)
     footprint = MarkerSet(p, area, spacing=(spacing_x, area / spacing_x))
-    column_area = footprint.kernel_depth(grid, periodic=periodic, solid=solid) * widths
+    column_depth = footprint.kernel_depth(grid, periodic=periodic, solid=solid)
+    column_area = column_depth * widths
     remapped = 0
     for a, b in runs(single):
         lo = a if (a == 0 and closed_ends[0]) else a + end_columns
@@ -197,10 +198,9 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
             continue
         body = np.arange(lo, hi)
         sel = np.flatnonzero((i >= lo) & (i < hi))
-        depth = column_area / widths
         target = fourth_order_filter(column_area[body], widths[body],
-                                     outside=(depth[lo - 1] if lo > a else None,
-                                              depth[hi] if hi < b else None))
+                                     outside=(column_depth[lo - 1] if lo > a else None,
+                                              column_depth[hi] if hi < b else None))
         # only the stretches of columns whose area the filter changes by more than half a
         # marker (and their neighbours, through whose faces the markers cross) are remapped:
         # elsewhere x is kept (a deposit at rest, a uniform stream)
@@ -227,8 +227,9 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
         # the material each column holds per unit length (m): the depth the solver sees
         # (MarkerSet.kernel_depth: the hat, or a graded grid's footprints; on a curved bed
         # the physical area per unit s, which slot_height maps to logical heights)
-        footprint = MarkerSet(p, area, spacing=(spacing_x, area / spacing_x))
-        depth = footprint.kernel_depth(grid, periodic=periodic, solid=solid)
+        if remapped:                    # x moved: the depth again
+            footprint = MarkerSet(p, area, spacing=(spacing_x, area / spacing_x))
+            column_depth = footprint.kernel_depth(grid, periodic=periodic, solid=solid)
         # the bins: the markers' lattice along x, spacing s_x from x = 0 (on a graded grid
         # the smallest cell's lattice, which the seeding uses everywhere, so a bin may
         # straddle two columns)
@@ -243,7 +244,7 @@ def redistribute(positions: np.ndarray, area: float, grid, spacing_x: float,
         rank = np.arange(len(order)) - start
         # the bin's n markers fill [0, eta] of their column in n slots of equal area
         col = ci[order]                 # each marker's own column's depth
-        z = (rank + 0.5) / (stop - start) * depth[col]
+        z = (rank + 0.5) / (stop - start) * column_depth[col]
         if slot_height is not None:
             z = slot_height(col, z)
         p[sel[order], 1] = z
