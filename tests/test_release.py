@@ -203,7 +203,10 @@ def test_column_collapse_spreads_and_keeps_its_mass(coarse_collapse):
     "moves (femchute/redistribution.py) the coarse collapse's no-slip front is still moving "
     "one column (0.195 -> 0.205 m) between t = 0.4 and 0.5 s and the surface creeps at 1.0-"
     "1.3 cm/s (1.0-1.3 % of sqrt(g H0)) to t = 0.8 s; without the redistribution it rests "
-    "by 0.45 s at 0.5-0.7 cm/s"))
+    "by 0.45 s at 0.5-0.7 cm/s.  The creep is the same redistributing every 40 moves, "
+    "restacking only (no remap in x) or with a Navier contact line (l_s = 2 d): it is the "
+    "shorter, steeper deposit (front 0.205 against 0.225 m) creeping under the regularised "
+    "mu(I), not a disturbance of each application"))
 def test_column_collapse_comes_to_rest(coarse_collapse):
     """Over the last 0.1 s the front moves less than 1 % of L0 and the surface speed falls
     below 1 % of √(g H0) = 0.99 m/s (the regularised μ(I) creeps below that)."""
