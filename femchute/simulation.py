@@ -487,13 +487,13 @@ class Simulation:
             extra["active_set_unconverged_steps"] = self.bed.unconverged_steps
         if self.walls is not None:
             extra["walls"] = self.walls.summary()
+        own_scale = case_time_scale(self.case)[0]       # the case's own time scale (s)
         return dict(
             status=status, message=message, solver="femchute-fem", scheme=self.disc.name,
             time_scheme=self.stepper.name, linear_solver=self.solver, version=__version__,
             case=self.case.case.name, kind=self.kind, bed_law=self.bed.name, t_end=self.t,
             t_end_hat=self.t / time_scale(self.case.geometry.length, self.case.geometry.gravity),
-            time_scale_s=case_time_scale(self.case)[0],
-            t_end_scaled=self.t / case_time_scale(self.case)[0],
+            time_scale_s=own_scale, t_end_scaled=self.t / own_scale,
             steps=self.steps,
             solves=self.solves, dofs=self.disc.n_dofs, active_dofs=int(self.active_dofs),
             cells=self.disc.ncells, dt_min=self.dt_range[0] if self.steps else None,

@@ -275,8 +275,9 @@ class MarkerTrackedSurface(FreeSurface):
         self.wall_time += time.perf_counter() - t0
 
     def redistribute(self) -> dict:
-        """Stack the markers of the single-valued columns from the bed up and spread those
-        of the flow's body along x at the quantiles of their filtered column areas
+        """Stack the markers of the single-valued columns from the bed up to the depth the
+        solver sees and, where the filter of the body's column areas changes a column by
+        more than half a marker, move them along x to the quantiles of the filtered areas
         (:func:`femchute.redistribution.redistribute`; every marker kept).  Returns its
         counts."""
         m = self.markers

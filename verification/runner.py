@@ -239,12 +239,13 @@ def _summary(case, s, status, message, rec, wall) -> dict:
                           "the paper's law (eqs. 19-28) is used") if requested == "stick"
                     else ""))
     cells = gr.nx * gr.nz
+    own_scale = case_time_scale(case)[0]               # the case's own time scale (s)
     return make_summary(
         status=status, message=message, solver="fd-mac", scheme="staggered-mac",
         time_scheme="explicit-euler", linear_solver="superlu", version=__version__,
         case=case.case.name, kind=case.kind, bed_law=_bed_law(s), t_end=s.t,
         t_end_hat=s.t / time_scale(case.geometry.length, case.geometry.gravity),
-        time_scale_s=case_time_scale(case)[0], t_end_scaled=s.t / case_time_scale(case)[0],
+        time_scale_s=own_scale, t_end_scaled=s.t / own_scale,
         steps=s.steps, solves=s.steps, dofs=3 * cells, active_dofs=3 * s.flags.n_fluid,
         cells=cells, dt_min=float(dts.min()) if len(dts) else None,
         dt_max=float(dts.max()) if len(dts) else None, wall_time_s=wall,
